@@ -23,7 +23,7 @@ from humos_sim.train.loop import RunOptions, train
 from humos_sim.train.synthetic import SyntheticPoser
 
 REPO = Path(__file__).resolve().parents[2]
-OVERFIT_STEPS = 400  # bounded: ~10 s on one CPU core
+OVERFIT_STEPS = 800  # bounded: ~20 s on one CPU core (the slide term settles last)
 SHORT = [0.0, 2 / 3, 0.5, 0.5, 0.1, 0.5]  # anny phenotypes, height 0.1
 TALL = [0.0, 2 / 3, 0.5, 0.5, 0.9, 0.5]
 

@@ -16,6 +16,7 @@ from torch.nn import functional as F
 
 from humos_sim.model.config import LossConfig
 from humos_sim.model.cvae import CycleOutput, LatentDistribution
+from humos_sim.skeleton import FOOT_JOINTS, NUM_JOINTS
 
 GEODESIC_EPS = 1e-7  # ours: keeps the sine's square root differentiable at zero angle
 SMOOTH_L1_BETA = 1.0  # torch default (the seed names "smooth L1" without a beta)
@@ -76,6 +77,20 @@ class TargetBodies:
                 raise ValueError("a bank of bodies needs target indices")
             return self.bank.pose(index, root, rotations)
         return self.pose_fn(vectors, root, rotations)
+
+    def foot_contact_heights(self, vectors: Tensor, index: Tensor | None, tolerance: float) -> Tensor:
+        """[B, len(FOOT_JOINTS)] contact heights of the foot joints of each target body: the
+        joint's height above the sole in the rest pose plus ``tolerance`` (as
+        ``Body.foot_contact_heights``; an ankle joint stands ~8 cm above the sole, so an
+        absolute threshold never fires). One rest frame is posed; no gradient flows."""
+        batch = vectors.shape[0] if index is None else index.shape[0]
+        eye = torch.eye(3, dtype=vectors.dtype, device=vectors.device)
+        rotations = eye.expand(batch, 1, NUM_JOINTS, 3, 3)
+        root = torch.zeros(batch, 1, 3, dtype=vectors.dtype, device=vectors.device)
+        with torch.no_grad():
+            vertices, joints, _ = self.pose(vectors, index, root, rotations)
+        sole = vertices[:, 0, :, 2].amin(-1, keepdim=True)
+        return joints[:, 0, list(FOOT_JOINTS), 2] - sole + tolerance
 
 
 @dataclasses.dataclass
@@ -151,15 +166,25 @@ def total_loss(out: CycleOutput, target: Tensor, codec: FeatureCodec, cfg: LossC
 def physics_terms(motion_ab: Tensor, codec: FeatureCodec, fps: float, cfg: LossConfig, bodies: TargetBodies,
                   target_vectors: Tensor, target_index: Tensor | None) -> dict[str, Tensor]:
     """L_physics = penetrate + float + slide and L_dyn of M̂_A→B on body B (seed §3.3-3.4);
-    ZMP over the mesh vertices with their masses (seed §3.4)."""
-    from humos_sim.physics import physics_losses  # noqa: PLC0415
+    ZMP over the mesh vertices with their masses (seed §3.4); foot contact relative to each
+    foot joint's rest height on body B (:meth:`TargetBodies.foot_contact_heights`).
+
+    L_slide enters as the horizontal foot displacement per frame (m), the finite difference
+    the seed calls the foot joints' velocity, without the 1/Δt: the same unit as penetrate
+    and float, which eq. 9 weighs equally. In m/s (20× larger at 20 fps) it outweighs the
+    float a body pays to lift its feet out of contact, and training learns to hover: the tiny
+    overfit (``loop_test.py``) then floats a short body 8 cm and sinks a tall one 14 cm.
+    """
+    from humos_sim.physics.losses import FOOT_CONTACT_HEIGHT, physics_losses  # noqa: PLC0415
 
     root, rotations = codec.to_pose(motion_ab)
     vectors = target_vectors.to(device=motion_ab.device, dtype=torch.float32)
     index = None if target_index is None else target_index.to(motion_ab.device)
     vertices, joints, masses = bodies.pose(vectors, index, root, rotations)
+    contact = bodies.foot_contact_heights(vectors, index, FOOT_CONTACT_HEIGHT).float()[:, None, :]
     parts = physics_losses(vertices.float(), joints.float(), fps, points=vertices.float(),
-                           masses=masses.float(), variant=cfg.zmp)
-    physics = parts["penetrate"] + parts["float"] + parts["slide"]
-    return {"penetrate": parts["penetrate"], "float": parts["float"], "slide": parts["slide"],
+                           masses=masses.float(), variant=cfg.zmp, contact_height=contact)
+    slide = parts["slide"] / fps  # m per frame, see the docstring
+    physics = parts["penetrate"] + parts["float"] + slide
+    return {"penetrate": parts["penetrate"], "float": parts["float"], "slide": slide,
             "physics": physics, "dyn": parts["dynamic_stability"]}

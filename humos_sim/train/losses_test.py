@@ -3,10 +3,12 @@ import math
 import numpy as np
 import torch
 
+from humos_sim.body import BatchPoser
 from humos_sim.data.features import encode
 from humos_sim.data.rotations import axis_angle_to_matrix
 from humos_sim.model.config import LossConfig
 from humos_sim.model.cvae import CycleOutput, LatentDistribution
+from humos_sim.physics.losses import slide
 from humos_sim.train.features import feature_codec
 from humos_sim.train.losses import (
     TargetBodies, cycle_loss, geodesic_angle, kl_to_standard_normal, latent_l1, physics_terms, total_loss,
@@ -96,3 +98,30 @@ def test_total_loss_weights_and_gradients():
                           + 1e-5 * terms["kl"] + 1e-2 * terms["latent"])
     total.backward()
     assert torch.isfinite(feats.grad).all() and feats.grad.abs().sum() > 0
+
+
+def test_foot_contact_heights_are_the_rest_heights_above_the_sole(adult_male_body_low):
+    body = adult_male_body_low
+    bank = TargetBodies.wrap(BatchPoser([body]))
+    got = bank.foot_contact_heights(bank.bank_vectors.float(), torch.tensor([0, 0]), 0.015)
+    assert got.shape == (2, 4)
+    assert torch.allclose(got[0], body.foot_contact_heights(0.015).float(), atol=1e-5)
+    # The anny ankle joint stands ~8 cm above the sole: an absolute 1.5 cm threshold never fires.
+    assert (got[:, :2] > 0.06).all()
+
+
+def test_slide_fires_on_a_grounded_walk_and_is_per_frame():
+    feats = _features(n=1, frames=20)
+    cfg = LossConfig(body_model="synthetic")
+    poser = TargetBodies(pose_fn=SyntheticPoser())
+    root, rotations = feature_codec().to_pose(feats)
+    vectors = torch.tensor([ADULT])
+    vertices, _, _ = poser.pose(vectors, None, root, rotations)
+    lift = vertices[..., 2].amin(-1, keepdim=True)  # ground every frame: feet at rest height
+    grounded = feats.clone()
+    grounded[..., 2] -= lift[0, :, 0]
+    terms = physics_terms(grounded, feature_codec(), 20.0, cfg, poser, vectors, None)
+    assert terms["slide"] > 0
+    _, joints, _ = poser.pose(vectors, None, *feature_codec().to_pose(grounded))
+    contact = poser.foot_contact_heights(vectors, None, 0.015)[:, None, :]
+    assert torch.isclose(terms["slide"], slide(joints, 20.0, contact_height=contact) / 20.0)
