@@ -7,8 +7,10 @@ NCCL for CUDA devices and gloo for the CPU (tests).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
+from typing import Iterator
 
 import torch
 import torch.distributed as dist
@@ -45,20 +47,25 @@ def env_dist_info() -> DistInfo:
     return DistInfo(rank=rank, world_size=world, local_rank=local)
 
 
-def init_distributed(device_type: str) -> DistInfo:
-    """Join the process group when launched by torchrun (no-op in a single process)."""
+@contextlib.contextmanager
+def distributed_session(device_type: str) -> Iterator[DistInfo]:
+    """Join the process group when launched by torchrun (no-op in a single process).
+
+    A group this call creates is destroyed on exit; one that already existed (the caller's)
+    is left as it was.
+    """
     info = env_dist_info()
-    if info.distributed and not dist.is_initialized():
+    created = info.distributed and not dist.is_initialized()
+    if created:
         backend = "nccl" if device_type == "cuda" else "gloo"
         if device_type == "cuda":
             torch.cuda.set_device(info.local_rank)
         dist.init_process_group(backend=backend, rank=info.rank, world_size=info.world_size)
-    return info
-
-
-def shutdown_distributed() -> None:
-    if dist.is_initialized():
-        dist.destroy_process_group()
+    try:
+        yield info
+    finally:
+        if created and dist.is_initialized():
+            dist.destroy_process_group()
 
 
 def shard(batch_size: int, info: DistInfo) -> slice:

@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 
 from humos_sim.train import checkpoint as ckpt
-from humos_sim.train.ddp import DistInfo, env_dist_info
+from humos_sim.train.ddp import DistInfo, distributed_session, env_dist_info
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -47,3 +47,17 @@ def test_env_dist_info(monkeypatch):
     monkeypatch.setenv("LOCAL_RANK", "1")
     info = env_dist_info()
     assert info.distributed and not info.is_main and info.local_rank == 1
+
+
+def test_a_process_group_of_the_caller_is_left_alone(tmp_path, monkeypatch):
+    import torch.distributed as dist  # noqa: PLC0415
+
+    for key in ("RANK", "WORLD_SIZE", "LOCAL_RANK"):
+        monkeypatch.delenv(key, raising=False)
+    dist.init_process_group("gloo", init_method=f"file://{tmp_path / 'store'}", rank=0, world_size=1)
+    try:
+        with distributed_session("cpu") as info:
+            assert info == DistInfo()
+        assert dist.is_initialized()
+    finally:
+        dist.destroy_process_group()

@@ -26,7 +26,7 @@ import os
 import random
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 import torch
@@ -38,7 +38,7 @@ from humos_sim.model.cvae import HumosCVAE, parameter_count
 from humos_sim.train import checkpoint as ckpt
 from humos_sim.train.data import ClipSet
 from humos_sim.train.ddp import (
-    DistInfo, barrier, init_distributed, mean_across_ranks, shard, shutdown_distributed,
+    DistInfo, barrier, distributed_session, mean_across_ranks, shard,
 )
 from humos_sim.train.losses import FeatureCodec, TargetBodies, total_loss
 from humos_sim.train.sampling import ClipOrder, TargetSampler, sample_anny_adults, step_generator
@@ -97,13 +97,22 @@ def resolve_device(name: str, info: DistInfo) -> torch.device:
     return torch.device("cpu")
 
 
-def set_determinism(enabled: bool) -> None:
-    """Deterministic kernels (CPU and CUDA); cuBLAS needs its workspace config set first."""
+@contextlib.contextmanager
+def deterministic_mode(enabled: bool) -> Iterator[None]:
+    """Deterministic kernels (CPU and CUDA) inside the block; torch's global flags are restored
+    on exit. cuBLAS needs its workspace config set before its first use."""
+    saved = (torch.are_deterministic_algorithms_enabled(), torch.backends.cudnn.benchmark,
+             torch.backends.cudnn.deterministic)
     if enabled:
         os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
     torch.use_deterministic_algorithms(enabled)
     torch.backends.cudnn.benchmark = not enabled
     torch.backends.cudnn.deterministic = enabled
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(saved[0])
+        torch.backends.cudnn.benchmark, torch.backends.cudnn.deterministic = saved[1:]
 
 
 def seed_everything(seed: int) -> None:
@@ -238,7 +247,6 @@ class Trainer:
             raise ValueError(f"clips have {clips.identities.shape[-1]}-d identities, model.identity_dim is "
                              f"{config.model.identity_dim}")
         self.bodies = bodies if bodies is not None else make_target_bodies(config, self.device)
-        set_determinism(options.deterministic)
         seed_everything(options.seed)
         self.model = HumosCVAE(config.model)
         mean, std = clips.statistics()
@@ -439,8 +447,8 @@ def train(config: HumosConfig, options: RunOptions, *, clips: ClipSet | None = N
     ``source_identity(motion) -> Identity`` is the hook for the clips' source identities.
     """
     config.validate()
-    info = init_distributed("cuda" if _wants_cuda(options.device) else "cpu")
-    try:
+    device_type = "cuda" if _wants_cuda(options.device) else "cpu"
+    with distributed_session(device_type) as info, deterministic_mode(options.deterministic):
         codec = codec or default_codec()
         if clips is None:
             from humos_sim.train.data import build_clip_set, default_source_identity  # noqa: PLC0415
@@ -449,8 +457,6 @@ def train(config: HumosConfig, options: RunOptions, *, clips: ClipSet | None = N
         wrapped = None if bodies is None else TargetBodies.wrap(bodies)
         trainer = Trainer(config, options, clips, codec, wrapped, info)
         return trainer.run()
-    finally:
-        shutdown_distributed()
 
 
 def prepare(config: HumosConfig, seed: int = 0) -> str:

@@ -19,7 +19,7 @@ from humos_sim.train import checkpoint as ckpt
 from humos_sim.train.data import build_clip_set
 from humos_sim.train.features import feature_codec
 from humos_sim.train.losses import TargetBodies, cycle_loss, physics_terms
-from humos_sim.train.loop import RunOptions, train
+from humos_sim.train.loop import RunOptions, deterministic_mode, train
 from humos_sim.train.synthetic import SyntheticPoser
 
 REPO = Path(__file__).resolve().parents[2]
@@ -170,3 +170,10 @@ def test_a_bank_of_target_bodies_trains(tmp_path):
     cfg = get_config("tiny", ["target.bank_size=10"])  # 8 presets + 2 drawn adults
     result = train(cfg, RunOptions(out_dir=tmp_path, steps=3, progress=False))
     assert result.step == 3 and float(result.last_metrics["physics"]) > 0
+
+
+def test_deterministic_mode_restores_torch_flags():
+    before = torch.are_deterministic_algorithms_enabled()
+    with deterministic_mode(not before):
+        assert torch.are_deterministic_algorithms_enabled() is (not before)
+    assert torch.are_deterministic_algorithms_enabled() is before
