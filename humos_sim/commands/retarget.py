@@ -27,6 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of --sample")
     parser.add_argument("--window", type=int, default=None,
                         help="frames per encoder pass (default: the training clip length; 0 = whole motion)")
+    parser.add_argument("--overlap", type=int, default=None,
+                        help="frames shared by consecutive windows, cross-faded (default: a quarter of --window)")
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda"))
 
 
@@ -46,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
     motion = load_motion(args.motion)
     model, config, step = load_model(args.checkpoint, args.device)
     torch.manual_seed(args.seed)
-    out = retarget(model, config, motion, target, source, sample=args.sample, window=args.window)
+    out = retarget(model, config, motion, target, source, sample=args.sample, window=args.window,
+                   overlap=args.overlap)
     out.save(args.output)
     print(f"{out.name}: {out.num_frames} frames at {out.fps:g} fps -> {args.output} (model step {step})")
     return 0

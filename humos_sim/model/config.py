@@ -171,6 +171,12 @@ class DataConfig:
     fps: float = _field(20.0, "Frame rate of the clips (seed §4.1: 20 fps).")
     mirror: bool = _field(True, "Add left-right mirrored copies (seed §4.1).")
     synthetic_clips: int = _field(8, "Number of procedural clips when source = 'synthetic'.")
+    ground: bool = _field(
+        True, "Ground each motion on its source body: lowest vertex over the sequence at z = 0 (low mesh; "
+              "seed §4.1); not for 'synthetic'.")
+    support_filter: bool = _field(
+        True, "With ground: drop motions failing the seed's support filter (§4.1: feet > 20 cm above ground "
+              "in some frame); of the 20 vendored DeepMimic clips it drops 9 (flips, rolls, get-ups, jump).")
 
     def validate(self) -> None:
         _choice(self, "source", ("deepmimic", "synthetic"))
@@ -311,6 +317,9 @@ def _demo_small() -> HumosConfig:
     # The DeepMimic clips last 0.8-4.4 s (~40 s in all): 2 s windows every 0.5 s (78 clips with
     # mirroring, 88 % real frames) instead of the seed's 10 s windows (80 % padding here).
     cfg.data.clip_frames, cfg.data.clip_stride = 40, 10
+    # Keep the 9 airborne/floor clips the support filter would drop (20 clips in all): the demo
+    # evaluates jumps and kicks; float is not pulled down above SUPPORT_HEIGHT anyway.
+    cfg.data.support_filter = False
     cfg.train.lr = 1e-4
     cfg.train.warmup_steps = 500
     cfg.train.steps = 20_000

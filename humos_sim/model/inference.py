@@ -1,10 +1,11 @@
 """Using a trained c-VAE: load it, retarget a Motion to an identity, sample motions.
 
 Retargeting (seed Fig. 2, inference): the motion is resampled to the model's frame rate and
-cut into windows of the training length T; each window is canonicalised (first-frame heading
-and root x, y removed, as in training), encoded with the source identity (z = μ unless
-``sample``), decoded with the target identity, and moved back to where the window was.
-Padding of the last window is dropped, so the output has as many frames as the resampled input.
+cut into overlapping windows of the training length T; each window is canonicalised
+(first-frame heading and root x, y removed, as in training), encoded with the source identity
+(z = μ unless ``sample``), decoded with the target identity, and moved back to where the
+window was; the output cross-fades between windows where they overlap. A motion shorter than T
+is padded and the padding dropped, so the output has as many frames as the resampled input.
 """
 
 from __future__ import annotations
@@ -75,13 +76,41 @@ def _window_transform(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     return turn, offset
 
 
+def window_starts(total: int, frames: int, overlap: int) -> list[int]:
+    """First frames of the windows that cover ``total`` frames: every ``frames - overlap``,
+    the last one moved back to end on the last frame (no padding unless ``total < frames``)."""
+    if total <= frames:
+        return [0]
+    stride = frames - overlap
+    starts = list(range(0, total - frames, stride))
+    return starts + [total - frames]
+
+
+def _blend_into(roots: np.ndarray, rots: np.ndarray, start: int, done: int, root: np.ndarray,
+                rot: np.ndarray) -> None:
+    """Write a window's frames from ``start`` on; frames ``start..done-1`` were written by the
+    previous window and are cross-faded (linear root, geodesic rotations) from it to this one."""
+    from humos_sim.data.rotations import matrix_slerp  # noqa: PLC0415
+
+    shared = done - start
+    if shared > 0:
+        t = np.arange(1, shared + 1) / (shared + 1)
+        roots[start:done] = (1 - t[:, None]) * roots[start:done] + t[:, None] * root[:shared]
+        rots[start:done] = matrix_slerp(rots[start:done], rot[:shared], t[:, None])
+    roots[done:start + len(root)] = root[shared:]
+    rots[done:start + len(rot)] = rot[shared:]
+
+
 @torch.no_grad()
 def retarget(model: HumosCVAE, config: HumosConfig, motion: Motion, target: Identity,
-             source: Identity | None = None, *, sample: bool = False, window: int | None = None) -> Motion:
+             source: Identity | None = None, *, sample: bool = False, window: int | None = None,
+             overlap: int | None = None) -> Motion:
     """``motion`` as performed by ``target`` (see the module docstring).
 
     ``source`` defaults to the motion's ``source_identity``, else the adult-male preset.
-    ``window`` frames per pass (default: the training clip length; 0 = the whole motion).
+    ``window`` frames per pass (default: the training clip length; 0 = the whole motion);
+    consecutive windows share ``overlap`` frames (default: a quarter of the window), over
+    which the output cross-fades from one window's decode to the next, so there is no seam.
     """
     from humos_sim.data.features import features_to_motion, motion_to_features  # noqa: PLC0415
     from humos_sim.data.preprocess import canonicalize, pad_to_length, resample  # noqa: PLC0415
@@ -97,23 +126,26 @@ def retarget(model: HumosCVAE, config: HumosConfig, motion: Motion, target: Iden
         raise InputError(f"field 'window': expected >= 0 frames, got {frames}")
     total = motion.num_frames
     frames = max(frames or total, 2)
-    roots, rots = [], []
-    for start in range(0, total, frames):
+    overlap = frames // 4 if overlap is None else int(overlap)
+    if not 0 <= overlap < frames:
+        raise InputError(f"field 'overlap': expected 0 <= overlap < window ({frames}), got {overlap}")
+    roots = np.zeros((total, 3))
+    rots = np.zeros((total, *motion.rotations.shape[1:]))
+    done = 0
+    for start in window_starts(total, frames, overlap):
         stop = min(start + frames, total)
-        first = min(start, total - 2)  # a window needs 2 frames: a lone last frame reuses its neighbour
-        part = motion.replace(root_translation=motion.root_translation[first:stop],
-                              rotations=motion.rotations[first:stop])
+        part = motion.replace(root_translation=motion.root_translation[start:stop],
+                              rotations=motion.rotations[start:stop])
         turn, offset = _window_transform(part)
         canon = pad_to_length(canonicalize(part), frames)
         feats = torch.as_tensor(motion_to_features(canon), dtype=torch.float32, device=device)
         latent = model.encode(feats[None], ident_a, sample=sample)
         out = features_to_motion(model.decode(latent.z, ident_b, frames)[0].double(), fps)
-        keep = slice(start - first, stop - first)
-        rot = out.rotations[keep].copy()
+        rot = out.rotations[:stop - start].copy()
         rot[:, 0] = turn.T @ rot[:, 0]
-        roots.append(out.root_translation[keep] @ turn + offset)
-        rots.append(rot)
-    return Motion(root_translation=np.concatenate(roots), rotations=np.concatenate(rots), fps=fps,
+        _blend_into(roots, rots, start, done, out.root_translation[:stop - start] @ turn + offset, rot)
+        done = stop
+    return Motion(root_translation=roots, rotations=rots, fps=fps,
                   name=f"{motion.name}->{target.label}", source_identity=target)
 
 

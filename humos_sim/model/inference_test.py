@@ -9,7 +9,7 @@ from humos_sim.data.rotations import rot_z
 from humos_sim.errors import InputError
 from humos_sim.model.config import get_config
 from humos_sim.model.cvae import HumosCVAE, LatentDistribution
-from humos_sim.model.inference import identity_tensor, load_model, retarget, sample
+from humos_sim.model.inference import identity_tensor, load_model, retarget, sample, window_starts
 from humos_sim.train.checkpoint import atomic_save, model_payload
 from humos_sim.train.synthetic import synthetic_motions
 
@@ -46,6 +46,39 @@ def test_retarget_windows_reassemble_the_motion(window):
     assert out.source_identity == Identity.preset("tall-male")
     np.testing.assert_allclose(out.root_translation, motion.root_translation, atol=1e-5)
     np.testing.assert_allclose(out.rotations, motion.rotations, atol=1e-5)
+
+
+@pytest.mark.parametrize("total, frames, overlap, starts", [
+    (50, 16, 4, [0, 12, 24, 34]), (16, 16, 4, [0]), (10, 16, 4, [0]), (17, 16, 0, [0, 1]),
+])
+def test_window_starts_cover_the_motion(total, frames, overlap, starts):
+    assert window_starts(total, frames, overlap) == starts
+
+
+class WindowOffset(PassThrough):
+    """Decodes each window shifted up by 0.1 m more than the last: a seam at every window."""
+
+    calls = 0
+
+    def decode(self, z, identity, frames):
+        WindowOffset.calls += 1
+        out = z.clone()
+        out[..., 2] += 0.1 * WindowOffset.calls
+        return out
+
+
+def test_retarget_cross_fades_overlapping_windows():
+    cfg = get_config("tiny")  # 16-frame windows
+    motion = _walk()
+    WindowOffset.calls = 0
+    hard = retarget(WindowOffset(), cfg, motion, Identity.preset("tall-male"), overlap=0)
+    WindowOffset.calls = 0
+    soft = retarget(WindowOffset(), cfg, motion, Identity.preset("tall-male"), overlap=4)
+    lift = lambda out: np.abs(np.diff(out.root_translation[:, 2] - motion.root_translation[:, 2]))  # noqa: E731
+    assert lift(hard).max() == pytest.approx(0.1, abs=1e-5)  # a 10 cm jump at each seam
+    assert lift(soft).max() <= 0.1 / 5 + 1e-6  # spread over the (at least) 4 shared frames
+    with pytest.raises(InputError, match="overlap"):
+        retarget(PassThrough(), cfg, motion, Identity.preset("tall-male"), overlap=16)
 
 
 def test_retarget_resamples_to_the_model_rate():

@@ -2,9 +2,10 @@
 canonicalised, mirrored, features) -> tensors with a source identity per clip.
 
 ``default_source_identity`` is the hook for the source identity I_A: a motion's own
-``source_identity`` when it has one (AMASS), else the adult-male preset — the DeepMimic clips
-carry no body-shape label; pass ``source_identity=`` (e.g. the phenotype whose skeleton best
-fits the clip's bone lengths, from humos_sim.body) to replace the preset.
+``source_identity`` when it has one (AMASS betas; for the DeepMimic clips the phenotype whose
+skeleton best fits their bone lengths, ``humos_sim.data.deepmimic``), else the adult-male
+preset. Each motion is grounded on that source body and, as in seed §4.1, dropped when it
+fails the support filter (``DataConfig.ground`` / ``support_filter``).
 
 Padding frames (short motions are padded by repeating their last frame, seed §4.1) are kept:
 they are a body standing still in that pose, a valid motion for every loss term.
@@ -19,9 +20,10 @@ import torch
 
 from humos_sim.body.identity import Identity
 from humos_sim.data.motion import Motion
+from humos_sim.errors import InputError
 from humos_sim.model.config import DataConfig
 
-DEFAULT_SOURCE_PRESET = "adult-male"  # issue 8: until the bone-length fit exists
+DEFAULT_SOURCE_PRESET = "adult-male"  # ours: for motions that carry no source identity
 
 
 @dataclasses.dataclass
@@ -80,12 +82,31 @@ def load_training_motions(cfg: DataConfig, seed: int = 0) -> list[Motion]:
     return [load_motion(spec) for spec in specs]
 
 
+def ground_on_source_bodies(motions: list[Motion], resolution: str = "low",
+                            support_filter: bool = True) -> list[Motion]:
+    """Each motion grounded on its source identity's body; with ``support_filter``, those
+    failing the seed's support filter (§4.1) are dropped (logged with the reason)."""
+    from humos_sim.body import load_body  # noqa: PLC0415
+    from humos_sim.data import preprocess  # noqa: PLC0415
+
+    kept = []
+    for motion in motions:
+        body = load_body(motion.source_identity, resolution)
+        grounded = [preprocess.ground(motion, body)]
+        kept.extend(preprocess.filter_supported(grounded, body) if support_filter else grounded)
+    if not kept:
+        raise InputError("data.ground: every training motion failed the support filter")
+    return kept
+
+
 def build_clip_set(cfg: DataConfig, source_identity: Callable[[Motion], Identity] = default_source_identity,
                    seed: int = 0) -> ClipSet:
     """The training tensors of a data config (see the module docstring)."""
     from humos_sim.data.features import build_clip_dataset  # noqa: PLC0415
 
     motions = [m.replace(source_identity=source_identity(m)) for m in load_training_motions(cfg, seed=seed)]
+    if cfg.ground and cfg.source != "synthetic":
+        motions = ground_on_source_bodies(motions, support_filter=cfg.support_filter)
     dataset = build_clip_dataset(motions, frames=cfg.clip_frames, fps=cfg.fps, mirror=cfg.mirror,
                                  stride=cfg.clip_stride or None, dtype=torch.float32)
     identities = torch.tensor([identity.vector() for identity in dataset.identities], dtype=torch.float64)
