@@ -28,12 +28,12 @@ import time
 
 import torch
 
+from humos_sim.constants import LEARNING_FPS
 from humos_sim.physics import physics_losses
 from humos_sim.skeleton import NUM_JOINTS
 
 VERTICES = {"full": 13_718, "low": 1_229}  # anny full mesh / notoes_collapse10pc (DESIGN.md)
 SEGMENT_POINTS = 132  # 22 segments x 6 mass points (DESIGN.md, body model)
-FPS = 20.0  # learning frame rate, seed §4.1
 # Peak HBM bandwidth in TB/s by device-name substring: NVIDIA H100 SXM5 and H200 data sheets.
 PEAK_TBPS = {"H200": 4.8, "H100": 3.35}
 DTYPES = {"float32": torch.float32, "float64": torch.float64, "bfloat16": torch.bfloat16}
@@ -110,7 +110,7 @@ def bench_one(args, device: torch.device, resolution: str, zmp_points: str, mode
     def step():
         for tensor in (verts, joints, points):
             tensor.grad = None
-        out = losses(verts, joints, FPS, points=points, masses=masses)
+        out = losses(verts, joints, LEARNING_FPS, points=points, masses=masses)
         sum(out.values()).backward()
 
     if device.type == "cuda":

@@ -21,9 +21,9 @@ import dataclasses
 import numpy as np
 import torch
 
+from humos_sim.constants import GRAVITY
 from humos_sim.physics import center_of_pressure, zmp
 
-GRAVITY = 9.81  # m/s^2 (DESIGN.md conventions)
 MIN_SUPPORT_FRACTION = 0.05  # ours: B's vertical ground force below 5 % of body weight = no support
 TRACKING_OK_M = 0.05  # ours: C is compared only where the mean body-position error is < 5 cm
 STAT_KEYS = {

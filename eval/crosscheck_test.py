@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from eval.crosscheck import GRAVITY, crosscheck
+from eval.crosscheck import crosscheck
+from humos_sim.constants import GRAVITY
 from humos_sim.data import Motion, load_motion
 from humos_sim.data.preprocess import ground
 

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from humos_sim.constants import LEARNING_FPS
 from humos_sim.errors import InputError
 
-LEARNING_FPS = 20.0  # seed §4.1: motions are evaluated at 20 fps
 BASELINES = ("simple", "simple-g")
 
 

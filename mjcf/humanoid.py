@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from humos_sim.constants import GRAVITY
 from humos_sim.skeleton import FOOT_SEGMENTS, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS
 from mjcf.options import HumanoidOptions
 
@@ -167,7 +168,7 @@ def build_humanoid(body, options: HumanoidOptions | None = None):
     spec.compiler.balanceinertia = False
     spec.option.timestep = options.timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.gravity = [0.0, 0.0, -9.81]
+    spec.option.gravity = [0.0, 0.0, -GRAVITY]
 
     spec.worldbody.add_geom(name=FLOOR_NAME, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
                             friction=[options.floor_friction, 0.005, 0.0001], margin=0.0,

@@ -31,7 +31,6 @@ from mjcf.humanoid import ASSIST_AXES, compile_humanoid, smpl_body_ids
 from mjcf.options import HumanoidOptions
 from tracking.reference import Reference
 
-GRAVITY = 9.81  # m/s^2, docs/CONTRACTS.md
 FALL_ERROR_M = 0.5  # mean body position error that counts as a fall (UHC / PHC convention)
 
 

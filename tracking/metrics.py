@@ -18,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from humos_sim.skeleton import NUM_JOINTS
-from tracking.controller import GRAVITY, TrackConfig
+from humos_sim.constants import GRAVITY
+from tracking.controller import TrackConfig
 from tracking.result import ClipMetrics, TrackResult
 
 P95 = 95.0  # percentile reported for residual forces (issue 6)

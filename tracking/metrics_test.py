@@ -4,7 +4,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from tracking.controller import GRAVITY, TrackConfig, build_model
+from humos_sim.constants import GRAVITY
+from tracking.controller import TrackConfig, build_model
 from tracking.metrics import (
     center_of_pressure,
     find_divergence,

@@ -881,7 +881,7 @@ def frame_plan(prepared, config) -> FramePlan:
 def evaluate_reduced(prepared, reduced: Reduced, config, backend: str = "warp"):
     """The TrackResult of one item from its ``Reduced`` outcome: ``tracking.metrics.evaluate``'s
     definitions, applied to the sums and samples the device kept instead of every step."""
-    from tracking.controller import GRAVITY  # noqa: PLC0415
+    from humos_sim.constants import GRAVITY  # noqa: PLC0415
     from tracking.metrics import _first_fall, _stats, center_of_pressure, clip_metrics  # noqa: PLC0415
     from tracking.result import TrackResult  # noqa: PLC0415
 

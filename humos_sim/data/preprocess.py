@@ -14,6 +14,7 @@ import logging
 
 import numpy as np
 
+from humos_sim.constants import LEARNING_FPS
 from humos_sim.data.motion import Motion, forward_kinematics, global_rotations
 from humos_sim.data.rotations import axis_angle_to_matrix, matrix_to_axis_angle, rot_z
 from humos_sim.errors import InputError
@@ -21,7 +22,6 @@ from humos_sim.skeleton import FOOT_SEGMENTS, MIRROR, NUM_JOINTS
 
 log = logging.getLogger(__name__)
 
-LEARNING_FPS = 20.0  # seed §4.1: AMASS subsampled to 20 fps (following Guo et al.)
 CLIP_FRAMES = 200  # seed §4.1: training sequence length T = 200
 MAX_FOOT_HEIGHT = 0.20  # seed §4.1: exclude sequences whose feet are > 20 cm above ground
 # The seed drops sequences whose lowest vertex over all frames "is not grounded" without a

@@ -29,7 +29,8 @@ from humos_sim.physics.cop import (
     support_mask,
     weighted_ground_mean,
 )
-from humos_sim.physics.zmp import GRAVITY, zmp
+from humos_sim.constants import GRAVITY
+from humos_sim.physics.zmp import zmp
 from humos_sim.skeleton import FOOT_JOINTS
 
 FOOT_CONTACT_HEIGHT = 0.015  # m, DESIGN.md (PhysDiff/HUMOS): foot joint in contact below this

@@ -29,7 +29,8 @@ from typing import NamedTuple
 
 import torch
 
-GRAVITY = 9.81  # m/s^2; DESIGN.md conventions: gravity (0, 0, -9.81)
+from humos_sim.constants import GRAVITY
+
 # The published HUMOS code uses the same magnitude here: DESIGN.md reports g_vec = (0, 0, +9.8)
 # for it, which could not be checked against the code (not in the reference index), so the
 # "humos" variant reproduces only its sign error; pass ``gravity=9.8`` to match that report.

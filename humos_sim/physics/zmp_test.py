@@ -7,7 +7,8 @@ import math
 import pytest
 import torch
 
-from humos_sim.physics.zmp import GRAVITY, center_of_mass, central_acceleration, zmp
+from humos_sim.constants import GRAVITY
+from humos_sim.physics.zmp import center_of_mass, central_acceleration, zmp
 
 FPS = 20.0
 T = 9
