@@ -91,6 +91,10 @@ class LossConfig:
     dyn: float = _field(1e-4, "λ_dyn: Geman-McClure distance CoP-ZMP (seed eq. 6, 9).")
     kl: float = _field(1e-5, "λ_KL: KL of both latents to N(0, I) (seed eq. 7, 9).")
     latent: float = _field(1e-2, "λ_E: L1 between z_A and z_A→B (seed eq. 8, 9).")
+    recon: float = _field(
+        0.0, "λ_recon: auto-encoding loss of D(z_A, I_A) against M_A (rotation + root, as L_cycle; TEMOS's "
+             "reconstruction; not in seed eq. 9, 0 = as published). Without it a model trained from scratch "
+             "can sit at the data's mean pose: the cycle alone has that fixed point.")
     zmp: str = _field(
         "standard",
         "ZMP formula: 'standard' (gravity (0,0,-9.81), DESIGN.md) or 'humos' (the published code's "
@@ -103,7 +107,7 @@ class LossConfig:
         "(rigid boxes over a scaled skeleton; tests and smoke runs, no anny needed).")
 
     def validate(self) -> None:
-        for name in ("cycle", "physics", "dyn", "kl", "latent"):
+        for name in ("cycle", "physics", "dyn", "kl", "latent", "recon"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ConfigError(f"loss.{name}: expected a finite weight >= 0, got {value}")
@@ -320,8 +324,12 @@ def _demo_small() -> HumosConfig:
     # Keep the 9 airborne/floor clips the support filter would drop (20 clips in all): the demo
     # evaluates jumps and kicks; float is not pulled down above SUPPORT_HEIGHT anyway.
     cfg.data.support_filter = False
-    cfg.train.lr = 1e-4
-    cfg.train.warmup_steps = 500
+    # From scratch, the cycle alone sits at the clips' mean pose (cycle loss 0.74 = the mean
+    # pose's, for 3 500 steps at lr 1e-4); the auto-encoding term and lr 3e-4 leave it within
+    # 100 steps (cycle 0.60 at steps 80-120, cycle + recon only). Not seed eq. 9.
+    cfg.loss.recon = 1.0
+    cfg.train.lr = 3e-4
+    cfg.train.warmup_steps = 100
     cfg.train.steps = 20_000
     cfg.train.checkpoint_every = 500
     return cfg

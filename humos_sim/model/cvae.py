@@ -57,6 +57,8 @@ class CycleOutput:
     """E(M_A, I_A)."""
     latent_ab: LatentDistribution
     """E(M̂_A→B, I_B)."""
+    motion_rec: Tensor | None = None
+    """[B, T, F] D(z_A, I_A), the plain auto-encoding (only when asked for)."""
 
 
 def sinusoidal_encoding(length: int, width: int, device=None, dtype=torch.float32) -> Tensor:
@@ -166,16 +168,19 @@ class HumosCVAE(nn.Module):
         out = self.decoder(z, self.identity_projection(identity.float()), int(frames))
         return self._denormalize(out)
 
-    def forward(self, features_a: Tensor, identity_a: Tensor, identity_b: Tensor) -> CycleOutput:
+    def forward(self, features_a: Tensor, identity_a: Tensor, identity_b: Tensor,
+                reconstruct: bool = False) -> CycleOutput:
         """One self-supervised cycle (seed §3.2): z_A = E(M_A, I_A); M̂_A→B = D(z_A, I_B);
-        M̂_A→A = D(E(M̂_A→B, I_B), I_A). A single forward, so DistributedDataParallel sees
-        every parameter use of the step."""
+        M̂_A→A = D(E(M̂_A→B, I_B), I_A); with ``reconstruct`` also D(z_A, I_A). A single
+        forward, so DistributedDataParallel sees every parameter use of the step."""
         frames = features_a.shape[1]
         latent_a = self.encode(features_a, identity_a)
         motion_ab = self.decode(latent_a.z, identity_b, frames)
         latent_ab = self.encode(motion_ab, identity_b)
         motion_aa = self.decode(latent_ab.z, identity_a, frames)
-        return CycleOutput(motion_ab=motion_ab, motion_aa=motion_aa, latent_a=latent_a, latent_ab=latent_ab)
+        motion_rec = self.decode(latent_a.z, identity_a, frames) if reconstruct else None
+        return CycleOutput(motion_ab=motion_ab, motion_aa=motion_aa, latent_a=latent_a, latent_ab=latent_ab,
+                           motion_rec=motion_rec)
 
     def _check(self, features: Tensor, identity: Tensor) -> None:
         cfg = self.config

@@ -42,6 +42,14 @@ def test_cycle_forward_reaches_every_parameter(model):
     assert not missing
 
 
+def test_reconstruction_decodes_z_a_with_the_source_identity(model):
+    x, ident_a, ident_b = torch.randn(2, 16, 135), torch.rand(2, 6), torch.rand(2, 6)
+    assert model(x, ident_a, ident_b).motion_rec is None
+    out = model(x, ident_a, ident_b, reconstruct=True)
+    torch.testing.assert_close(out.motion_rec, model.decode(out.latent_a.z, ident_a, 16))
+    assert not torch.allclose(out.motion_rec, out.motion_ab)
+
+
 def test_normalisation_is_in_physical_units(model):
     mean, std = torch.randn(135), torch.rand(135) + 0.5
     x, ident = torch.randn(2, 16, 135), torch.rand(2, 6)

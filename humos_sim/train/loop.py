@@ -47,7 +47,7 @@ log = logging.getLogger(__name__)
 METRICS_FILE = "metrics.csv"
 CONFIG_FILE = "config.json"
 METRIC_FIELDS = (
-    "step", "epoch", "lr", "total", "cycle", "rot", "pos", "kl", "latent",
+    "step", "epoch", "lr", "total", "cycle", "rot", "pos", "kl", "latent", "recon",
     "physics", "penetrate", "float", "slide", "dyn", "grad_norm", "samples_per_s", "elapsed_s",
 )
 """Columns of metrics.csv (loss terms as in seed eq. 1-9; blank when a term is off)."""
@@ -345,7 +345,7 @@ class Trainer:
         self.net.train()
         features, identity_a, identity_b, target_index = self.batch()
         with self.autocast():
-            out = self.net(features, identity_a, identity_b)
+            out = self.net(features, identity_a, identity_b, reconstruct=self.config.loss.recon > 0)
         loss, terms = total_loss(out, features, self.codec, self.config.loss, self.clips.fps,
                                  self.bodies, identity_b, target_index)
         self.optimizer.zero_grad(set_to_none=True)

@@ -177,3 +177,19 @@ def test_deterministic_mode_restores_torch_flags():
     with deterministic_mode(not before):
         assert torch.are_deterministic_algorithms_enabled() is (not before)
     assert torch.are_deterministic_algorithms_enabled() is before
+
+
+def test_reconstruction_term_keeps_training_off_the_mean_pose(tmp_path):
+    """On several distinct clips the cycle alone sits at the clips' mean pose; with the
+    auto-encoding term (loss.recon) the model reconstructs them clearly better than it."""
+    cfg = get_config("tiny", ["train.checkpoint_every=1000", "loss.recon=1"])
+    clips = build_clip_set(cfg.data)
+    assert len(clips) >= 4
+    train(cfg, RunOptions(out_dir=tmp_path, steps=300, progress=False), clips=clips)
+    model, _, _ = load_model(tmp_path / "model.pt")
+    feats, ident = clips.features, clips.identities.float()
+    with torch.no_grad():
+        rec = model.decode(model.encode(feats, ident, sample=False).mu, ident, feats.shape[1])
+    mean_pose = feats.mean((0, 1), keepdim=True).expand_as(feats)
+    codec = feature_codec()
+    assert cycle_loss(rec, feats, codec)["cycle"] < 0.75 * cycle_loss(mean_pose, feats, codec)["cycle"]

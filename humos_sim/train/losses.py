@@ -154,6 +154,11 @@ def total_loss(out: CycleOutput, target: Tensor, codec: FeatureCodec, cfg: LossC
     terms["kl"] = kl_to_standard_normal(out.latent_a) + kl_to_standard_normal(out.latent_ab)
     terms["latent"] = latent_l1(out.latent_a, out.latent_ab)
     total = cfg.cycle * terms["cycle"] + cfg.kl * terms["kl"] + cfg.latent * terms["latent"]
+    if cfg.recon > 0:
+        if out.motion_rec is None:
+            raise ValueError("loss.recon > 0 needs the model's reconstruction (forward(..., reconstruct=True))")
+        terms["recon"] = cycle_loss(out.motion_rec.float(), target.float(), codec)["cycle"]
+        total = total + cfg.recon * terms["recon"]
     if cfg.needs_body:
         if bodies is None:
             raise ValueError("loss.physics/loss.dyn > 0 need target bodies (a pose_fn or a bank)")

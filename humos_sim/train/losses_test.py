@@ -1,6 +1,7 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from humos_sim.body import BatchPoser
@@ -125,3 +126,19 @@ def test_slide_fires_on_a_grounded_walk_and_is_per_frame():
     _, joints, _ = poser.pose(vectors, None, *feature_codec().to_pose(grounded))
     contact = poser.foot_contact_heights(vectors, None, 0.015)[:, None, :]
     assert torch.isclose(terms["slide"], slide(joints, 20.0, contact_height=contact) / 20.0)
+
+
+def test_reconstruction_term_is_the_cycle_loss_of_the_auto_encoding():
+    feats = _features(n=2)
+    zeros = torch.zeros(2, 8)
+    latent = LatentDistribution(zeros, zeros, zeros)
+    rec = feats * 1.05
+    out = CycleOutput(motion_ab=feats, motion_aa=feats, latent_a=latent, latent_ab=latent, motion_rec=rec)
+    ident = torch.tensor([ADULT, ADULT])
+    cfg = LossConfig(physics=0.0, dyn=0.0, recon=0.5)
+    total, terms = total_loss(out, feats, feature_codec(), cfg, 20.0, None, ident, None)
+    expected = cycle_loss(rec, feats, feature_codec())["cycle"]
+    assert expected > 0 and torch.isclose(terms["recon"], expected)
+    assert torch.isclose(total, terms["cycle"] + 1e-5 * terms["kl"] + 1e-2 * terms["latent"] + 0.5 * expected)
+    with pytest.raises(ValueError, match="reconstruct"):
+        total_loss(CycleOutput(feats, feats, latent, latent), feats, feature_codec(), cfg, 20.0, None, ident, None)
