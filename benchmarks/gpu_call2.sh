@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# GPU call 2 of 2 (carry .gpucarry/c2; right after benchmarks/gpu_call1.sh on the same warm
+# machine): assembles warp-lang and installs MuJoCo + MuJoCo Warp under /tmp/site, runs the
+# gpu-marked tests, then benchmarks/tracking_gpu.py with the given arguments. Results in $OUT.
+set -uo pipefail
+OUT="${OUT:-gpu_out}"
+mkdir -p "$OUT"
+REPO=$PWD
+cp .gpucarry/c2/* /tmp/pkg/
+cd /tmp/pkg || exit 1
+cat warp.so.xz.part.* > warp.so.xz
+[ "$(md5sum warp.so.xz | cut -d' ' -f1)" = "$(cat warp.so.xz.md5)" ] || { echo "warp.so.xz: bad checksum (call 1 not on this machine?)"; exit 1; }
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
+  mujoco-[0-9]*.whl mujoco_core-*.whl mujoco_warp-*.whl glfw-*.whl pyopengl-*.whl || exit 1
+tar -C /tmp/site -xJf warp_py.tar.xz && mkdir -p /tmp/site/warp/bin
+python3 -c "import lzma, shutil; shutil.copyfileobj(lzma.open('warp.so.xz'), open('/tmp/site/warp/bin/warp.so', 'wb'))" || exit 1
+cd "$REPO" || exit 1
+export PYTHONPATH=/tmp/site:$REPO HUMOS_SIM_CACHE_DIR=/tmp/bodies WARP_CACHE_PATH=/tmp/warpcache PYTHONUNBUFFERED=1
+python3 -c "import warp as wp, mujoco, mujoco_warp; wp.init(); print('cuda devices', wp.get_cuda_device_count(), mujoco.__version__, mujoco_warp.__version__)"
+T0=$(date +%s)
+timeout "${TEST_S:-200}" python3 -m pytest humos_sim/physics tracking/warp_backend_test.py -q -rs -p no:cacheprovider -m gpu 2>&1 | tee "$OUT/tests.log"
+LEFT=$(( ${BENCH_UNTIL_S:-500} - ($(date +%s) - T0) ))
+timeout "$LEFT" python3 benchmarks/tracking_gpu.py "$@" 2>&1 | grep -v Warning | tee "$OUT/tracking_gpu.log"
