@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 
-from humos_sim.io import atomic_write_bytes  # noqa: F401  (re-exported for the commands)
-
 
 def add_identity_argument(parser, required: bool = True, default: str | None = None) -> None:
     parser.add_argument(

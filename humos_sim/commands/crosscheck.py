@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from humos_sim.commands._common import add_identity_argument, atomic_write_bytes, print_json
+from humos_sim.commands._common import add_identity_argument, print_json
+from humos_sim.io import atomic_write_bytes
 
 DEFAULT_FPS = 240.0  # A-B differencing error is O(h^2): 0.02 mm median on the run at 240 Hz
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import re
 
-from humos_sim.commands._common import add_identity_argument, atomic_write_bytes, print_json
+from humos_sim.commands._common import add_identity_argument, print_json
+from humos_sim.io import atomic_write_bytes
 
 
 def add_arguments(parser) -> None:
