@@ -15,7 +15,9 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --tar
 tar -C /tmp/site -xJf warp_py.tar.xz && mkdir -p /tmp/site/warp/bin
 python3 -c "import lzma, shutil; shutil.copyfileobj(lzma.open('warp.so.xz'), open('/tmp/site/warp/bin/warp.so', 'wb'))" || exit 1
 cd "$REPO" || exit 1
-export PYTHONPATH=/tmp/site:$REPO HUMOS_SIM_CACHE_DIR=/tmp/bodies WARP_CACHE_PATH=/tmp/warpcache PYTHONUNBUFFERED=1
+# MUJOCO_GL=disable: mujoco's import would otherwise load PyOpenGL's EGL, absent on the GPU host
+export PYTHONPATH=/tmp/site:$REPO HUMOS_SIM_CACHE_DIR=/tmp/bodies WARP_CACHE_PATH=/tmp/warpcache PYTHONUNBUFFERED=1 \
+  MUJOCO_GL=disable
 python3 -c "import warp as wp, mujoco, mujoco_warp; wp.init(); print('cuda devices', wp.get_cuda_device_count(), mujoco.__version__, mujoco_warp.__version__)"
 T0=$(date +%s)
 timeout "${TEST_S:-200}" python3 -m pytest humos_sim/physics tracking/warp_backend_test.py -q -rs -p no:cacheprovider -m gpu 2>&1 | tee "$OUT/tests.log"
