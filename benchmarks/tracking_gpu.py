@@ -8,7 +8,9 @@ In one run, on one warp device (issue 9):
    ``mujoco_warp.step`` of the same batched model (same identities, CUDA graph of
    ``--graph-steps`` steps, nothing else), of the tracking device loop alone, and of the full
    tracking path (host batch arrays, upload, simulate with controls and reductions, download,
-   ``evaluate_reduced``); ratio full / bare (goal >= 0.7);
+   ``evaluate_reduced``), cold (a first call: it builds the engine) and warm (a second call on
+   the same backend, which reuses it, as every batch after the first does); ratio full / bare
+   (goal >= 0.7), and where the seconds went;
 3. identity groups: the bare step of one batched model of N worlds vs ``--groups`` separate
    models (one identity each) of N / groups worlds stepped one after another;
 4. CPU: ``mujoco.rollout`` of the same jobs on all cores (``--cpu-threads``), and the GPU
@@ -126,17 +128,31 @@ def bare_step_rate(jobs: list, nstep: int, graph_steps: int, device: str) -> flo
     return nworld * replays * graph_steps / seconds
 
 
-def tracking_rate(prepared: list, config, options, device: str) -> tuple[float, float, int]:
-    """(device-loop steps/s, full-path steps/s, bytes per world) of tracking ``prepared``."""
+def tracking_rate(prepared: list, config, options, device: str) -> dict:
+    """Steps/s of tracking ``prepared``: the device loop, and the full path of a first (cold) call
+    and of a second call on the same backend (warm: its engine and host buffers reused)."""
     from tracking import warp_backend as wb  # noqa: PLC0415
 
     backend = wb.WarpBackend(options, max_speed=config.max_speed)
     steps = sum(p.reference.nstep for p in prepared)
-    start = time.perf_counter()
-    wb.track_prepared(prepared, config, backend)
-    full = time.perf_counter() - start
-    loop = sum(r.seconds for r in backend.reports)
-    return steps / loop, steps / full, backend.reports[0].bytes_per_world
+    walls = []
+    for _ in range(2):
+        start = time.perf_counter()
+        wb.track_prepared(prepared, config, backend)
+        walls.append(time.perf_counter() - start)
+    cold = [r for r in backend.reports if r.build_seconds > 0]
+    warm = backend.reports[len(cold):]
+    backend.release()
+    return {"loop": steps / sum(r.seconds for r in warm), "cold": steps / walls[0], "warm": steps / walls[1],
+            "cold_parts": breakdown(cold, walls[0]), "warm_parts": breakdown(warm, walls[1])}
+
+
+def breakdown(reports: list, wall: float) -> str:
+    """Where the wall time of one ``track_prepared`` call went (s), from its batch reports."""
+    parts = {"build": sum(r.build_seconds for r in reports), "inputs": sum(r.input_seconds for r in reports),
+             "device": sum(r.seconds for r in reports), "outputs": sum(r.output_seconds for r in reports)}
+    parts["evaluate tail"] = wall - sum(parts.values())
+    return ", ".join(f"{k} {v:.2f}" for k, v in parts.items())
 
 
 def cpu_rate(prepared: list, threads: int, nstep: int) -> float:
@@ -240,11 +256,13 @@ def main() -> int:
         for nworld in worlds:
             items = repeat(rate_prepared, nworld)
             bare = bare_step_rate([p.job for p in items], args.steps, args.graph_steps, device)
-            loop, full, _ = tracking_rate(items, config, options, device)
-            text = (f"bare {bare:11.0f} | tracking loop {loop:11.0f} ({loop / bare:.2f}x) | "
-                    f"full path {full:11.0f} steps/s ({full / bare:.2f}x bare")
-            text += f", {full / state['cpu']:.0f}x CPU)" if state["cpu"] else ")"
+            r = tracking_rate(items, config, options, device)
+            text = (f"bare {bare:11.0f} | tracking loop {r['loop']:11.0f} ({r['loop'] / bare:.2f}x) | full path "
+                    f"cold {r['cold']:11.0f} ({r['cold'] / bare:.2f}x), warm {r['warm']:11.0f} steps/s "
+                    f"({r['warm'] / bare:.2f}x bare")
+            text += f", {r['warm'] / state['cpu']:.0f}x CPU)" if state["cpu"] else ")"
             _line(f"rates @ {nworld} worlds", text)
+            _line("", f"seconds cold: {r['cold_parts']} | warm: {r['warm_parts']}")
 
     def groups_section() -> None:
         items = repeat(rate_prepared, mid)
@@ -279,6 +297,8 @@ def main() -> int:
                   f"{wall:8.1f} s wall ({loop:.1f} s device loop, {len(backend.reports)} batches of "
                   f"<= {backend.reports[0].nworld} worlds), {count / wall:.1f} pairs/s, "
                   f"{count * nstep_pair / wall:.0f} steps/s, {ok}/{count} succeeded{growth}")
+            _line("", f"seconds: {breakdown(backend.reports, wall)}")
+            backend.release()
             previous = (count, wall)
 
     sections = {"cpu": cpu_section, "rates": rates_section, "groups": groups_section, "pairs": pairs_section}

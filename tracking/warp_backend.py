@@ -56,6 +56,10 @@ _NACC_FIXED = wp.constant(12)  # running-sum columns before the hinge torques: f
 _NSCALAR = 5  # per-step scalars: sum tau^2, sum |tau|, sum |tau qd|, |residual force|, |residual torque|
 _OVERFLOW_FATAL = 0b1111  # OverflowType NEFC | NJMAX_NNZ | BROADPHASE | NARROWPHASE (mujoco_warp types.py)
 _MAX_BUFFER_DOUBLINGS = 3
+# Engine arrays with a host buffer: the inputs ``_batch_inputs`` fills, the outputs read back.
+_STAGED_INPUTS = ("control", "qfrc", "cum_slot", "frame_slot", "ref_qpos")
+_REDUCED_OUTPUTS = ("cum", "frame_qpos", "frame_xpos", "ref_xpos", "scalars", "diverged", "touch")
+_FULL_OUTPUTS = ("states", "sensors")
 
 
 def select_backend(name: str) -> str:
@@ -489,8 +493,28 @@ class _Engine:
             self.touch_adr = wp.array(touch, dtype=int)
             ids = np.asarray(layout.body_ids, dtype=np.int32) if layout is not None else np.zeros(0, np.int32)
             self.body_ids = wp.array(ids, dtype=int)
+        # Host side of the per-batch inputs and outputs, allocated once per engine (pinned on
+        # CUDA: fast asynchronous copies, and no page faults of fresh GiB-sized buffers per batch).
+        pinned = wp.get_device(device).is_cuda
+        self._host = {name: wp.empty(getattr(self, name).shape, dtype=getattr(self, name).dtype, device="cpu",
+                                     pinned=pinned)
+                      for name in (_STAGED_INPUTS + (_REDUCED_OUTPUTS if reduce else _FULL_OUTPUTS))
+                      if pinned or name in _STAGED_INPUTS}
         self.graph = None
         self.warm = False
+
+    def staging(self, name: str) -> np.ndarray:
+        """The host buffer that ``run`` uploads to device array ``name`` (fill it in place)."""
+        return self._host[name].numpy()
+
+    def download(self, name: str) -> np.ndarray:
+        """Device array ``name`` on the host; valid until the next batch runs on this engine."""
+        source = getattr(self, name)
+        if name not in self._host:  # the warp CPU device: the array is host memory already
+            return source.numpy()
+        wp.copy(self._host[name], source)
+        wp.synchronize_device(self.device)
+        return self._host[name].numpy()
 
     # ---- one iteration of the loop (pre, step, post, advance) ----
     def _iteration(self) -> None:
@@ -534,14 +558,11 @@ class _Engine:
                 table = np.stack([np.asarray(getattr(mm, name), dtype=np.float64) for mm in batch.models])
                 rows = table[batch.model_index].reshape(target.shape + tuple(getattr(target.dtype, "_shape_", ())))
                 target.assign(rows.astype(np.float32))
-            self.control.assign(batch.control)
-            if batch.qfrc is not None:
-                self.qfrc.assign(batch.qfrc)
+            staged = ["control"] + (["qfrc"] if batch.qfrc is not None else [])
+            staged += ["cum_slot", "frame_slot", "ref_qpos"] if self.mode == "reduced" else []
+            for name in staged:
+                wp.copy(getattr(self, name), self._host[name])
             self.nsteps.assign(batch.nsteps)
-            if self.mode == "reduced":
-                self.cum_slot.assign(batch.cum_slot)
-                self.frame_slot.assign(batch.frame_slot)
-                self.ref_qpos.assign(batch.ref_qpos)
             self.d.overflow.zero_()
             nstep = int(batch.nsteps.max())
             iterations = nstep + 1 if self.mode == "reduced" else nstep  # +1: FK/sums at the last frame
@@ -669,9 +690,17 @@ class BatchReport:
     njobs: int
     nstep: int
     seconds: float
-    """Wall time of the device loop (synchronised), without host preparation."""
+    """Wall time of the device loop (uploads, simulation, reference kinematics; synchronised)."""
     bytes_per_world: int
     buffer_doublings: int
+    build_seconds: float = 0.0
+    """Building the engine (batched model, data, device and host buffers) for this batch; 0
+    when a previous batch's or call's engine was reused."""
+    input_seconds: float = 0.0
+    """Filling the batch's host input buffers (``_batch_inputs``)."""
+    output_seconds: float = 0.0
+    """Reading the results back and splitting them per job (the caller's work on the yielded
+    batch is included when it runs inline)."""
 
 
 class WarpBackend:
@@ -684,6 +713,21 @@ class WarpBackend:
         self.max_speed = float(max_speed)
         self.device = self.options.resolved_device()
         self.reports: list[BatchReport] = []
+        self._engine_cache: tuple[tuple, _Engine] | None = None
+
+    def _cached_engine(self, key: tuple) -> "_Engine | None":
+        """The last batch's engine if it was built for ``key`` (same tree, shapes, mode and job
+        count), else None; any other cached engine is released first, so that its device memory
+        is free before the next one is planned."""
+        cached, self._engine_cache = self._engine_cache, None
+        if cached is not None and cached[0] == key:
+            self._engine_cache = cached
+            return cached[1]
+        return None
+
+    def release(self) -> None:
+        """Free the cached engine's device and pinned host memory now."""
+        self._engine_cache = None
 
     def run(self, jobs: Sequence, progress: Callable[[int], None] | None = None) -> list:
         """Every job's ``tracking.rollout.Trajectory`` (the state after every step, the sensors
@@ -693,8 +737,8 @@ class WarpBackend:
         out = [None] * len(jobs)
         for idx, engine, result in self._batches(jobs, None, "full", progress):
             nstep = max(jobs[i].nstep for i in idx)
-            states = engine.states.numpy()[:nstep]
-            sensors = engine.sensors.numpy()[:nstep]
+            states = engine.download("states")[:nstep]
+            sensors = engine.download("sensors")[:nstep]
             for w, i in enumerate(idx):
                 job = jobs[i]
                 state = np.zeros((job.nstep, job.state0.size))
@@ -719,13 +763,10 @@ class WarpBackend:
         for idx, engine, slots in self._batches(jobs, plans, "reduced", progress):
             out = []
             nstep = max(jobs[i].nstep for i in idx)
-            cum = engine.cum.numpy()
-            frame_qpos = engine.frame_qpos.numpy()
-            frame_xpos = engine.frame_xpos.numpy()
-            ref_xpos = engine.ref_xpos.numpy()
-            scalars = engine.scalars.numpy()[:nstep]
-            diverged = engine.diverged.numpy()
-            touch = engine.touch.numpy()
+            cum, frame_qpos = engine.download("cum"), engine.download("frame_qpos")
+            frame_xpos, ref_xpos = engine.download("frame_xpos"), engine.download("ref_xpos")
+            scalars = engine.download("scalars")[:nstep]
+            diverged, touch = engine.download("diverged"), engine.download("touch")
             for w, i in enumerate(idx):
                 job = jobs[i]
                 frame_index, cum_index, lo, hi = slots[w]
@@ -767,33 +808,48 @@ class WarpBackend:
             nframe = max(len(np.unique(plans[i].frame_steps)) for i in members) if plans else 1
             nslot = 2 * max(len(plans[i].frame_steps) for i in members) if plans else 1
             layout = plans[members[0]].layout if plans else None
-            options = self.options
+            key = (tree_keys[id(template)], jobs[members[0]].control_spec, tuple(fields), nstep_max, nframe,
+                   nslot, ncontrol, qfrc, mode, len(members))
+            engine = self._cached_engine(key)
+            options = self.options if engine is None else engine.options
             for doubling in range(_MAX_BUFFER_DOUBLINGS + 1):
-                per_world = (data_bytes_per_world(template, options, self.device)
-                             + _bytes_per_world(nstep_max, nframe, nslot, ncontrol, template.nq, template.nv,
-                                                template.nsensordata, qfrc, mode))
-                nworld = plan_worlds(per_world, len(members), options, self.device)
-                engine = _Engine(template, fields, nworld, nstep_max, nframe, nslot, ncontrol, int(qfrc), mode,
-                                 self.device, options, layout, self.max_speed)
-                done, overflowed = [], False
-                for start in range(0, len(members), nworld):
-                    idx = members[start:start + nworld]
-                    batch = _batch_inputs(jobs, plans, idx, engine)
+                build = 0.0
+                if engine is None:
                     t0 = time.perf_counter()
+                    per_world = (data_bytes_per_world(template, options, self.device)
+                                 + _bytes_per_world(nstep_max, nframe, nslot, ncontrol, template.nq, template.nv,
+                                                    template.nsensordata, qfrc, mode))
+                    nworld = plan_worlds(per_world, len(members), options, self.device)
+                    engine = _Engine(template, fields, nworld, nstep_max, nframe, nslot, ncontrol, int(qfrc), mode,
+                                     self.device, options, layout, self.max_speed)
+                    engine.bytes_per_world = per_world
+                    build = time.perf_counter() - t0
+                done, overflowed = [], False
+                for start in range(0, len(members), engine.nworld):
+                    idx = members[start:start + engine.nworld]
+                    t0 = time.perf_counter()
+                    batch = _batch_inputs(jobs, plans, idx, engine)
+                    t1 = time.perf_counter()
                     overflow = engine.run(batch)
-                    seconds = time.perf_counter() - t0
+                    t2 = time.perf_counter()
                     if overflow:
                         overflowed = True
                         break
-                    self.reports.append(BatchReport(nworld, len(idx), int(batch.nsteps.max()), seconds, per_world,
-                                                    doubling))
+                    report = BatchReport(engine.nworld, len(idx), int(batch.nsteps.max()), t2 - t1,
+                                         engine.bytes_per_world, doubling, build, t1 - t0)
+                    self.reports.append(report)
+                    build = 0.0
                     done.extend(idx)
+                    t3 = time.perf_counter()
                     yield idx, engine, batch.slots
+                    report.output_seconds = time.perf_counter() - t3
                     if progress is not None:
                         progress(len(idx))
-                del engine
                 if not overflowed:
+                    self._engine_cache = (key, engine)
                     break
+                del engine
+                engine = None
                 members = [i for i in members if i not in set(done)]
                 options = dataclasses.replace(options, nconmax=2 * options.nconmax, njmax=2 * options.njmax)
             else:
@@ -812,7 +868,8 @@ class _BatchInput:
     qpos0: np.ndarray
     qvel0: np.ndarray
     control: np.ndarray
-    """(engine nstep, nworld, ncontrol) float32."""
+    """(engine nstep, nworld, ncontrol) float32, a view of the engine's host buffer (as are
+    ``qfrc``, ``cum_slot``, ``frame_slot`` and ``ref_qpos``): valid until the next batch."""
     qfrc: np.ndarray | None
     nsteps: np.ndarray
     """(nworld,) int32 steps of each world's job (0 for padding worlds)."""
@@ -834,10 +891,10 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
     models = list({id(jobs[i].model): jobs[i].model for i in padded}.values())
     template = jobs[idx[0]].model
     nq, nv = template.nq, template.nv
-    control = np.empty((nstep, nworld, jobs[idx[0]].control.shape[1]), dtype=np.float32)
+    control = engine.staging("control")
     qfrc = None
     if getattr(jobs[idx[0]], "qfrc_applied", None) is not None:
-        qfrc = np.empty((nstep, nworld, nv), dtype=np.float32)
+        qfrc = engine.staging("qfrc")
     for w, i in enumerate(padded):
         _fill_rows(control[:, w], jobs[i].control)
         if qfrc is not None:
@@ -851,9 +908,11 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
                         control=control, qfrc=qfrc, nsteps=nsteps)
     if plans is None:
         return batch
-    batch.cum_slot = np.full((nstep + 1, nworld), -1, dtype=np.int32)
-    batch.frame_slot = np.full((nstep + 1, nworld), -1, dtype=np.int32)
-    batch.ref_qpos = np.zeros((engine.ref_qpos.shape[0], nworld, nq), dtype=np.float32)
+    batch.cum_slot, batch.frame_slot = engine.staging("cum_slot"), engine.staging("frame_slot")
+    batch.cum_slot.fill(-1)
+    batch.frame_slot.fill(-1)
+    batch.ref_qpos = engine.staging("ref_qpos")
+    batch.ref_qpos.fill(0.0)
     batch.ref_qpos[:, :, 3] = 1.0  # unit quaternions in unused rows
     batch.slots = []
     for w, i in enumerate(idx):
@@ -878,9 +937,10 @@ def frame_plan(prepared, config) -> FramePlan:
                      ref_qpos=ref.qpos[ref.frame_steps])
 
 
-def evaluate_reduced(prepared, reduced: Reduced, config, backend: str = "warp"):
+def evaluate_reduced(prepared, reduced: Reduced, config, backend: str = "warp", config_dict: dict | None = None):
     """The TrackResult of one item from its ``Reduced`` outcome: ``tracking.metrics.evaluate``'s
-    definitions, applied to the sums and samples the device kept instead of every step."""
+    definitions, applied to the sums and samples the device kept instead of every step.
+    ``config_dict``: ``config.to_dict()`` computed once by a caller evaluating many items."""
     from humos_sim.constants import GRAVITY  # noqa: PLC0415
     from tracking.metrics import _first_fall, _stats, center_of_pressure, clip_metrics  # noqa: PLC0415
     from tracking.result import TrackResult  # noqa: PLC0415
@@ -933,7 +993,8 @@ def evaluate_reduced(prepared, reduced: Reduced, config, backend: str = "warp"):
     metrics = clip_metrics(ref, layout, dt, fail_step, reason, joint_error, rel_error, frames,
                            (f_mean, f_p95), (t_mean, t_p95), effort)
     return TrackResult(motion=prepared.motion_name, identity=prepared.identity.to_dict(),
-                       identity_label=prepared.identity.label, config={**config.to_dict(), "backend": backend},
+                       identity_label=prepared.identity.label,
+                       config={**(config.to_dict() if config_dict is None else config_dict), "backend": backend},
                        metrics=metrics, arrays=arrays)
 
 
@@ -975,10 +1036,12 @@ def track_prepared(prepared: Sequence, config, runner: WarpBackend,
             if progress is not None:
                 progress(1)
 
+    config_dict = config.to_dict()
+
     def evaluate_batch(idx: list[int], reduced: list) -> None:
         for i, r in zip(idx, reduced):
             k = runnable[i]
-            results[k] = evaluate_reduced(prepared[k], r, config)
+            results[k] = evaluate_reduced(prepared[k], r, config, config_dict=config_dict)
 
     jobs = [prepared[k].job for k in runnable]
     plans = [frame_plan(prepared[k], config) for k in runnable]

@@ -139,10 +139,28 @@ def test_batch_split_gives_same_results(runs):
     backend = wb.WarpBackend(wb.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
     split = backend.run_reduced(jobs, plans)
     assert [r.nworld for r in backend.reports] == [1, 1]
+    assert backend.reports[0].build_seconds > 0 and backend.reports[1].build_seconds == 0  # one engine
     for a, b in zip(split, runs["reduced"][:2]):
         assert np.allclose(a.frame_qpos, b.frame_qpos, atol=1e-6)
         assert np.allclose(a.window_sums, b.window_sums, rtol=1e-4, atol=1e-2)  # float32, batch-size order
     assert wb.data_bytes_per_world(jobs[0].model, backend.options, "cpu") > 0
+
+
+def test_engine_reused_across_calls(runs):
+    """A second call with the same jobs reuses the engine (device arrays, host buffers) and
+    gives the same outcome; jobs of another shape get a new engine."""
+    config, jobs, plans = runs["config"], runs["jobs"][:2], runs["plans"][:2]
+    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
+    first = backend.run_reduced(jobs, plans)
+    again = backend.run_reduced(jobs, plans)
+    other = backend.run_reduced(jobs[:1], plans[:1])
+    assert [r.build_seconds > 0 for r in backend.reports] == [True, False, True]
+    for a, b in zip(first, again):
+        assert np.array_equal(a.frame_qpos, b.frame_qpos) and np.array_equal(a.window_sums, b.window_sums)
+        assert np.array_equal(a.step_scalars, b.step_scalars) and a.first_touch_step == b.first_touch_step
+    assert np.allclose(other[0].frame_qpos, first[0].frame_qpos, atol=1e-6)  # float32, batch-size order
+    backend.release()
+    assert backend._engine_cache is None
 
 
 def test_options_validate():
