@@ -848,8 +848,7 @@ class WarpBackend:
                 if not overflowed:
                     self._engine_cache = (key, engine)
                     break
-                del engine
-                engine = None
+                engine = None  # releases the overflowed engine before the larger one is planned
                 members = [i for i in members if i not in set(done)]
                 options = dataclasses.replace(options, nconmax=2 * options.nconmax, njmax=2 * options.njmax)
             else:
@@ -883,7 +882,7 @@ class _BatchInput:
 
 def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
     """The batch of jobs ``idx``, padded to the engine's worlds with copies of its first job."""
-    nworld, nstep = engine.nworld, engine.nstep
+    nworld = engine.nworld
     padded = idx + [idx[0]] * (nworld - len(idx))
     distinct: dict[int, int] = {}
     for i in padded:

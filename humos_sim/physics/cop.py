@@ -55,16 +55,26 @@ def weighted_ground_mean(
     return moment / safe[..., None]
 
 
-def center_of_pressure(vertices: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def center_of_pressure(
+    vertices: torch.Tensor, *, fused: bool | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """HUMOS centre-of-pressure estimate and the support mask.
 
     Args:
         vertices: ``[..., T, V, 3]`` mesh vertices in m (Z up, ground z = 0).
+        fused: through the fused Triton kernels (:mod:`humos_sim.physics.fused`) or the
+            torch code; None picks the kernels for float32 CUDA vertices when triton is
+            installed, outside torch.compile.
 
     Returns:
         ``(cop, supported)``: ``cop [..., T, 2]`` ground-plane CoP in m (finite but
         meaningless where unsupported), ``supported [..., T]`` bool.
     """
+    from humos_sim.physics import fused as fused_path  # noqa: PLC0415 (fused.py imports cop.py)
+
+    if fused_path.use_fused(vertices, fused):
+        _, cop, supported = fused_path.lowest_and_cop(vertices)
+        return cop, supported
     heights = vertices[..., 2]
     supported = support_mask(heights.amin(-1))
     return weighted_ground_mean(vertices, pressure_weights(heights), supported), supported
