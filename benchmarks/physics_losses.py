@@ -17,11 +17,16 @@ Usage::
 
     python benchmarks/physics_losses.py --devices cuda          # 60 x 200 frames, all configs
     python benchmarks/physics_losses.py --devices cpu --batch 4 --modes eager
+
+Modes: ``eager`` (the torch code), ``fused`` (eager, with the lowest height and CoP in the
+Triton kernels of ``humos_sim.physics.fused``: one read of the vertices forward, one read
+and one gradient write backward), ``compiled`` (``torch.compile`` of the torch code).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import statistics
 import sys
 import time
@@ -30,6 +35,7 @@ import torch
 
 from humos_sim.constants import LEARNING_FPS
 from humos_sim.physics import physics_losses
+from humos_sim.physics.fused import triton_available
 from humos_sim.skeleton import NUM_JOINTS
 
 VERTICES = {"full": 13_718, "low": 1_229}  # anny full mesh / notoes_collapse10pc (DESIGN.md)
@@ -105,7 +111,10 @@ def bench_one(args, device: torch.device, resolution: str, zmp_points: str, mode
     verts, joints, points, masses = random_inputs(
         args.batch, args.frames, VERTICES[resolution], zmp_points, dtype, device
     )
-    losses = torch.compile(physics_losses) if mode == "compiled" else physics_losses
+    if mode == "compiled":
+        losses = torch.compile(functools.partial(physics_losses, fused=False))
+    else:
+        losses = functools.partial(physics_losses, fused=mode == "fused")
 
     def step():
         for tensor in (verts, joints, points):
@@ -170,7 +179,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "mass points (DESIGN.md: the same rigid-body ZMP, far cheaper)",
     )
     parser.add_argument(
-        "--modes", default="eager,compiled", help="comma list of eager,compiled (torch.compile)"
+        "--modes",
+        default="eager,fused,compiled",
+        help="comma list of eager, fused (eager with the Triton kernels of "
+        "humos_sim.physics.fused; CUDA only), compiled (torch.compile)",
     )
     parser.add_argument("--peak-tbps", type=float, default=None, help="peak bandwidth, TB/s")
     parser.add_argument("--warmup", type=int, default=2)
@@ -188,6 +200,9 @@ def main(argv: list[str] | None = None) -> int:
         for resolution in args.resolutions.split(","):
             for zmp_points in args.zmp_points.split(","):
                 for mode in args.modes.split(","):
+                    if mode == "fused" and not (device.type == "cuda" and triton_available()):
+                        print(f"{name} {resolution} zmp={zmp_points} fused: needs CUDA and triton, skipped")
+                        continue
                     result = bench_one(args, device, resolution, zmp_points, mode)
                     print(report(result), flush=True)
     return 0

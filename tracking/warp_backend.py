@@ -45,14 +45,11 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 import warp as wp
-from mujoco_warp._src.types import vec10
 
 from humos_sim.errors import InputError
+from tracking import warp_kernels as kernels
 from tracking.rollout import BACKEND_CHOICES
 
-_DIVERGED_NONFINITE = wp.constant(1)
-_DIVERGED_SPEED = wp.constant(2)
-_NACC_FIXED = wp.constant(12)  # running-sum columns before the hinge torques: force 3, torque 3, residual 6
 _NSCALAR = 5  # per-step scalars: sum tau^2, sum |tau|, sum |tau qd|, |residual force|, |residual torque|
 _OVERFLOW_FATAL = 0b1111  # OverflowType NEFC | NJMAX_NNZ | BROADPHASE | NARROWPHASE (mujoco_warp types.py)
 _MAX_BUFFER_DOUBLINGS = 3
@@ -118,223 +115,6 @@ class WarpOptions:
         if self.device is not None:
             return str(wp.get_device(self.device))
         return "cuda:0" if wp.get_cuda_device_count() > 0 else "cpu"
-
-
-# ---- kernels -----------------------------------------------------------------------------------
-@wp.kernel
-def _pre_step(
-    # Model:
-    actuator_gainprm: wp.array2d(dtype=vec10),
-    actuator_biasprm: wp.array2d(dtype=vec10),
-    actuator_forcerange: wp.array2d(dtype=wp.vec2),
-    # Data in:
-    qpos_in: wp.array2d(dtype=float),
-    qvel_in: wp.array2d(dtype=float),
-    # In:
-    step_in: wp.array(dtype=int),
-    nstep_in: wp.array(dtype=int),
-    control_in: wp.array3d(dtype=float),
-    qfrc_in: wp.array3d(dtype=float),
-    nu: int,
-    has_mocap: int,
-    has_qfrc: int,
-    njoint: int,
-    reduce: int,
-    cum_slot_in: wp.array2d(dtype=int),
-    frame_slot_in: wp.array2d(dtype=int),
-    # Data out:
-    ctrl_out: wp.array2d(dtype=float),
-    qfrc_applied_out: wp.array2d(dtype=float),
-    mocap_pos_out: wp.array2d(dtype=wp.vec3),
-    mocap_quat_out: wp.array2d(dtype=wp.quat),
-    # Out:
-    acc_out: wp.array2d(dtype=wp.float64),
-    cum_out: wp.array3d(dtype=wp.float64),
-    frame_qpos_out: wp.array3d(dtype=float),
-    scalar_out: wp.array3d(dtype=float),
-):
-    """Apply step k's controls; in reduce mode record the state at time k dt and the running
-    sums before step k, then add step k's hinge torques (MuJoCo's position-actuator force)."""
-    worldid = wp.tid()
-    step = step_in[0]
-    row = wp.min(step, control_in.shape[0] - 1)
-    for i in range(nu):
-        ctrl_out[worldid, i] = control_in[row, worldid, i]
-    if has_mocap:
-        mocap_pos_out[worldid, 0] = wp.vec3(control_in[row, worldid, nu], control_in[row, worldid, nu + 1],
-                                            control_in[row, worldid, nu + 2])
-        mocap_quat_out[worldid, 0] = wp.quat(control_in[row, worldid, nu + 3], control_in[row, worldid, nu + 4],
-                                             control_in[row, worldid, nu + 5], control_in[row, worldid, nu + 6])
-    if has_qfrc:
-        for i in range(qfrc_in.shape[2]):
-            qfrc_applied_out[worldid, i] = qfrc_in[row, worldid, i]
-    if reduce == 0 or step >= cum_slot_in.shape[0]:
-        return
-    slot = cum_slot_in[step, worldid]
-    if slot >= 0:
-        for c in range(acc_out.shape[1]):
-            cum_out[slot, worldid, c] = acc_out[worldid, c]
-    frame = frame_slot_in[step, worldid]
-    if frame >= 0:
-        for i in range(qpos_in.shape[1]):
-            frame_qpos_out[frame, worldid, i] = qpos_in[worldid, i]
-    if step >= nstep_in[worldid]:
-        return
-    gain_id = worldid % actuator_gainprm.shape[0]
-    bias_id = worldid % actuator_biasprm.shape[0]
-    range_id = worldid % actuator_forcerange.shape[0]
-    sq = float(0.0)
-    ab = float(0.0)
-    power = float(0.0)
-    for i in range(njoint):
-        q = qpos_in[worldid, 7 + i]
-        qd = qvel_in[worldid, 6 + i]
-        bias = actuator_biasprm[bias_id, i]
-        lim = actuator_forcerange[range_id, i]
-        tau = actuator_gainprm[gain_id, i][0] * ctrl_out[worldid, i] + bias[0] + bias[1] * q + bias[2] * qd
-        tau = wp.clamp(tau, lim[0], lim[1])
-        acc_out[worldid, _NACC_FIXED + i] += wp.float64(tau)
-        sq += tau * tau
-        ab += wp.abs(tau)
-        power += wp.abs(tau * qd)
-    scalar_out[step, worldid, 0] = sq
-    scalar_out[step, worldid, 1] = ab
-    scalar_out[step, worldid, 2] = power
-
-
-@wp.kernel
-def _post_step(
-    # Data in:
-    xpos_in: wp.array2d(dtype=wp.vec3),
-    sensordata_in: wp.array2d(dtype=float),
-    # In:
-    step_in: wp.array(dtype=int),
-    nstep_in: wp.array(dtype=int),
-    qpos_init_in: wp.array2d(dtype=float),
-    timestep: float,
-    max_speed: float,
-    reduce: int,
-    full: int,
-    wrench_adr: int,
-    assist_adr: int,
-    touch_adr: wp.array(dtype=int),
-    body_ids: wp.array(dtype=int),
-    frame_slot_in: wp.array2d(dtype=int),
-    # Data out:
-    qpos_out: wp.array2d(dtype=float),
-    qvel_out: wp.array2d(dtype=float),
-    # Out:
-    acc_out: wp.array2d(dtype=wp.float64),
-    scalar_out: wp.array3d(dtype=float),
-    frame_xpos_out: wp.array3d(dtype=wp.vec3),
-    state_out: wp.array3d(dtype=float),
-    sensor_out: wp.array3d(dtype=float),
-    diverged_out: wp.array2d(dtype=int),
-    touch_out: wp.array2d(dtype=int),
-):
-    """After step k: reduce its sensors (computed at time k dt) and FK, or store the whole state
-    (time (k + 1) dt) and sensors; flag divergence and the first non-foot floor contact. A world
-    that diverged is put back at its initial pose, so it cannot disturb the shared buffers."""
-    worldid = wp.tid()
-    step = step_in[0]
-    if reduce and step < frame_slot_in.shape[0]:
-        frame = frame_slot_in[step, worldid]
-        if frame >= 0:  # also at step nstep: the last frame's state was stepped once more for its FK
-            for j in range(body_ids.shape[0]):
-                frame_xpos_out[frame, worldid, j] = xpos_in[worldid, body_ids[j]]
-    if step >= nstep_in[worldid]:
-        return
-    if full:
-        state_out[step, worldid, 0] = float(step + 1) * timestep
-        nq = qpos_out.shape[1]
-        for i in range(nq):
-            state_out[step, worldid, 1 + i] = qpos_out[worldid, i]
-        for i in range(qvel_out.shape[1]):
-            state_out[step, worldid, 1 + nq + i] = qvel_out[worldid, i]
-        for i in range(sensordata_in.shape[1]):
-            sensor_out[step, worldid, i] = sensordata_in[worldid, i]
-    if reduce:
-        # floor_wrench: what the body exerts on the floor, about the contact centroid point
-        force = -wp.vec3(sensordata_in[worldid, wrench_adr + 1], sensordata_in[worldid, wrench_adr + 2],
-                         sensordata_in[worldid, wrench_adr + 3])
-        torque = -wp.vec3(sensordata_in[worldid, wrench_adr + 4], sensordata_in[worldid, wrench_adr + 5],
-                          sensordata_in[worldid, wrench_adr + 6])
-        point = wp.vec3(sensordata_in[worldid, wrench_adr + 7], sensordata_in[worldid, wrench_adr + 8],
-                        sensordata_in[worldid, wrench_adr + 9])
-        torque = torque + wp.cross(point, force)
-        for c in range(3):
-            acc_out[worldid, c] += wp.float64(force[c])
-            acc_out[worldid, 3 + c] += wp.float64(torque[c])
-        if assist_adr >= 0:
-            res_f = wp.vec3(sensordata_in[worldid, assist_adr], sensordata_in[worldid, assist_adr + 1],
-                            sensordata_in[worldid, assist_adr + 2])
-            res_t = wp.vec3(sensordata_in[worldid, assist_adr + 3], sensordata_in[worldid, assist_adr + 4],
-                            sensordata_in[worldid, assist_adr + 5])
-            for c in range(3):
-                acc_out[worldid, 6 + c] += wp.float64(res_f[c])
-                acc_out[worldid, 9 + c] += wp.float64(res_t[c])
-            scalar_out[step, worldid, 3] = wp.length(res_f)
-            scalar_out[step, worldid, 4] = wp.length(res_t)
-    if touch_out[worldid, 0] < 0:
-        mask = int(0)
-        for j in range(touch_adr.shape[0]):
-            if sensordata_in[worldid, touch_adr[j]] > 0.0:
-                mask = mask | (1 << j)
-        if mask != 0:
-            touch_out[worldid, 0] = step
-            touch_out[worldid, 1] = mask
-    bad = int(0)
-    for i in range(qpos_out.shape[1]):
-        if not wp.isfinite(qpos_out[worldid, i]):
-            bad = _DIVERGED_NONFINITE
-    fast = int(0)
-    for i in range(qvel_out.shape[1]):
-        v = qvel_out[worldid, i]
-        if not wp.isfinite(v):
-            bad = _DIVERGED_NONFINITE
-        elif wp.abs(v) > max_speed:
-            fast = 1
-    if bad == 0 and fast == 1:
-        bad = _DIVERGED_SPEED
-    if bad != 0:
-        if diverged_out[worldid, 0] < 0:
-            diverged_out[worldid, 0] = step
-            diverged_out[worldid, 1] = bad
-        for i in range(qpos_out.shape[1]):
-            qpos_out[worldid, i] = qpos_init_in[worldid, i]
-        for i in range(qvel_out.shape[1]):
-            qvel_out[worldid, i] = 0.0
-
-
-@wp.kernel
-def _advance(step_out: wp.array(dtype=int)):
-    step_out[0] = step_out[0] + 1
-
-
-@wp.kernel
-def _set_frame_qpos(
-    # In:
-    frame: int,
-    ref_qpos_in: wp.array3d(dtype=float),
-    # Data out:
-    qpos_out: wp.array2d(dtype=float),
-):
-    worldid, i = wp.tid()
-    qpos_out[worldid, i] = ref_qpos_in[frame, worldid, i]
-
-
-@wp.kernel
-def _get_frame_xpos(
-    # Data in:
-    xpos_in: wp.array2d(dtype=wp.vec3),
-    # In:
-    frame: int,
-    body_ids: wp.array(dtype=int),
-    # Out:
-    ref_xpos_out: wp.array3d(dtype=wp.vec3),
-):
-    worldid, j = wp.tid()
-    ref_xpos_out[frame, worldid, j] = xpos_in[worldid, body_ids[j]]
 
 
 # ---- model: one tree, many identities -------------------------------------------------------
@@ -472,7 +252,7 @@ class _Engine:
             self.qpos_init = z((nworld, template.nq), dtype=float)
             self.diverged = z((nworld, 2), dtype=int)
             self.touch = z((nworld, 2), dtype=int)
-            nacc = _NACC_FIXED + self.njoint
+            nacc = kernels.NACC_FIXED + self.njoint
             self.acc = z((nworld, nacc) if reduce else (1, 1), dtype=wp.float64)
             self.cum_slot = z((nstep + 1, nworld) if reduce else (1, 1), dtype=int)
             self.frame_slot = z((nstep + 1, nworld) if reduce else (1, 1), dtype=int)
@@ -522,21 +302,21 @@ class _Engine:
 
         m, d = self.m, self.d
         reduce = 1 if self.mode == "reduced" else 0
-        wp.launch(_pre_step, dim=self.nworld,
+        wp.launch(kernels.pre_step, dim=self.nworld,
                   inputs=[m.actuator_gainprm, m.actuator_biasprm, m.actuator_forcerange, d.qpos, d.qvel,
                           self.step, self.nsteps, self.control, self.qfrc, self.nu, self.has_mocap,
                           self.has_qfrc, self.njoint, reduce, self.cum_slot, self.frame_slot],
                   outputs=[d.ctrl, d.qfrc_applied, d.mocap_pos, d.mocap_quat, self.acc, self.cum,
                            self.frame_qpos, self.scalars])
         mjw.step(m, d)
-        wp.launch(_post_step, dim=self.nworld,
+        wp.launch(kernels.post_step, dim=self.nworld,
                   inputs=[d.xpos, d.sensordata, self.step, self.nsteps, self.qpos_init,
                           float(self.template.opt.timestep), float(self.max_speed), reduce,
                           1 if self.mode == "full" else 0, self.wrench_adr, self.assist_adr, self.touch_adr,
                           self.body_ids, self.frame_slot],
                   outputs=[d.qpos, d.qvel, self.acc, self.scalars, self.frame_xpos, self.states, self.sensors,
                            self.diverged, self.touch])
-        wp.launch(_advance, dim=1, inputs=[], outputs=[self.step])
+        wp.launch(kernels.advance, dim=1, inputs=[], outputs=[self.step])
 
     def _reset(self, qpos0: np.ndarray, qvel0: np.ndarray) -> None:
         import mujoco_warp as mjw  # noqa: PLC0415
@@ -597,9 +377,10 @@ class _Engine:
 
         nq, nbody = self.template.nq, self.body_ids.shape[0]
         for frame in range(self.ref_qpos.shape[0]):
-            wp.launch(_set_frame_qpos, dim=(self.nworld, nq), inputs=[frame, self.ref_qpos], outputs=[self.d.qpos])
+            wp.launch(kernels.set_frame_qpos, dim=(self.nworld, nq), inputs=[frame, self.ref_qpos],
+                      outputs=[self.d.qpos])
             mjw.kinematics(self.m, self.d)
-            wp.launch(_get_frame_xpos, dim=(self.nworld, nbody), inputs=[self.d.xpos, frame, self.body_ids],
+            wp.launch(kernels.get_frame_xpos, dim=(self.nworld, nbody), inputs=[self.d.xpos, frame, self.body_ids],
                       outputs=[self.ref_xpos])
 
 
@@ -618,7 +399,7 @@ def _bytes_per_world(nstep: int, nframe: int, nslot: int, ncontrol: int, nq: int
     njoint = nv - 6
     total = 4 * nstep * ncontrol + (4 * nstep * nv if nqfrc else 0) + 4 * (nq + 8)
     if mode == "reduced":
-        nacc = _NACC_FIXED + njoint
+        nacc = kernels.NACC_FIXED + njoint
         total += 8 * (nstep + 1) + 8 * nacc * (nslot + 1) + 4 * nframe * 2 * (nq + 66) + 4 * nstep * _NSCALAR
     else:
         total += 4 * nstep * (1 + nq + nv + nsensor)
@@ -772,8 +553,9 @@ class WarpBackend:
                 frame_index, cum_index, lo, hi = slots[w]
                 sums = cum[cum_index[1], w] - cum[cum_index[0], w]
                 div = int(diverged[w, 0])
-                reason = {_DIVERGED_NONFINITE: "non-finite state",
-                          _DIVERGED_SPEED: f"a speed above {self.max_speed:g} (m/s or rad/s)"}.get(int(diverged[w, 1]), "")
+                reason = {kernels.DIVERGED_NONFINITE: "non-finite state",
+                          kernels.DIVERGED_SPEED: f"a speed above {self.max_speed:g} (m/s or rad/s)"}.get(
+                    int(diverged[w, 1]), "")
                 out.append(Reduced(
                     frame_qpos=frame_qpos[frame_index, w].astype(np.float64),
                     frame_xpos=frame_xpos[frame_index, w].astype(np.float64),
@@ -979,7 +761,7 @@ def evaluate_reduced(prepared, reduced: Reduced, config, backend: str = "warp", 
         "cop": center_of_pressure(mean_force, mean_torque, config.min_support_fraction * weight),
         "residual_force": means[:, 6:9],
         "residual_torque": means[:, 9:12],
-        "joint_torque": means[:, _NACC_FIXED:],
+        "joint_torque": means[:, kernels.NACC_FIXED:],
     }
     frames = steps < end
     scalars = reduced.step_scalars[:end]
