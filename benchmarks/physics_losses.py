@@ -201,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
             for zmp_points in args.zmp_points.split(","):
                 for mode in args.modes.split(","):
                     if mode == "fused" and not (device.type == "cuda" and triton_available()):
-                        print(f"{name} {resolution} zmp={zmp_points} fused: needs CUDA and triton, skipped")
+                        print(f"{name} {resolution} zmp={zmp_points} fused: needs CUDA + triton")
                         continue
                     result = bench_one(args, device, resolution, zmp_points, mode)
                     print(report(result), flush=True)
