@@ -111,10 +111,9 @@ def bench_one(args, device: torch.device, resolution: str, zmp_points: str, mode
     verts, joints, points, masses = random_inputs(
         args.batch, args.frames, VERTICES[resolution], zmp_points, dtype, device
     )
-    if mode == "compiled":
-        losses = torch.compile(functools.partial(physics_losses, fused=False))
-    else:
-        losses = functools.partial(physics_losses, fused=mode == "fused")
+    losses = functools.partial(physics_losses, fused=mode in ("fused", "compiled+fused"))
+    if mode.startswith("compiled"):
+        losses = torch.compile(losses)
 
     def step():
         for tensor in (verts, joints, points):
@@ -180,9 +179,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument(
         "--modes",
-        default="eager,fused,compiled",
+        default="eager,fused,compiled+fused,compiled",
         help="comma list of eager, fused (eager with the Triton kernels of "
-        "humos_sim.physics.fused; CUDA only), compiled (torch.compile)",
+        "humos_sim.physics.fused; CUDA only), compiled+fused (torch.compile around those "
+        "kernels), compiled (torch.compile of the torch code)",
     )
     parser.add_argument("--peak-tbps", type=float, default=None, help="peak bandwidth, TB/s")
     parser.add_argument("--warmup", type=int, default=2)
@@ -200,8 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         for resolution in args.resolutions.split(","):
             for zmp_points in args.zmp_points.split(","):
                 for mode in args.modes.split(","):
-                    if mode == "fused" and not (device.type == "cuda" and triton_available()):
-                        print(f"{name} {resolution} zmp={zmp_points} fused: needs CUDA + triton")
+                    if "fused" in mode and not (device.type == "cuda" and triton_available()):
+                        print(f"{name} {resolution} zmp={zmp_points} {mode}: needs CUDA and triton, skipped")
                         continue
                     result = bench_one(args, device, resolution, zmp_points, mode)
                     print(report(result), flush=True)

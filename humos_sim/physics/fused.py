@@ -20,6 +20,8 @@ Differences from the torch code (both measure-zero for real meshes):
   lowest vertices; here it all goes to the first of them.
 - The per-frame sums are taken in another order: results agree to float32 rounding.
 
+The kernels are registered as torch operators (``humos_sim::ground_moments`` and its
+backward), so ``torch.compile`` of code that calls them compiles everything around them.
 Float32 only. The kernels live in :mod:`humos_sim.physics._fused_kernels`, imported (with
 triton) on the first fused call, so importing this module needs no triton. Setting
 ``TRITON_INTERPRET=1`` before that first call runs the kernels on CPU tensors with
@@ -32,7 +34,6 @@ import importlib.util
 from functools import cache
 
 import torch
-from torch.autograd.function import once_differentiable
 
 from humos_sim.physics.cop import COP_K, COP_W, support_mask
 
@@ -53,51 +54,74 @@ def triton_available() -> bool:
 
 def use_fused(vertices: torch.Tensor, fused: bool | None = None) -> bool:
     """Whether to take the fused path: ``fused`` if given, else automatically when the
-    vertices are float32 on CUDA, triton is installed and no torch.compile is tracing
-    (inductor then fuses the torch code itself)."""
+    vertices are float32 on CUDA and triton is installed (also under torch.compile, which
+    compiles the code around the kernels)."""
     if fused is not None:
         return fused
-    return (
-        vertices.is_cuda
-        and vertices.dtype == torch.float32
-        and not torch.compiler.is_compiling()
-        and triton_available()
-    )
+    return vertices.is_cuda and vertices.dtype == torch.float32 and triton_available()
 
 
-class GroundMoments(torch.autograd.Function):
-    """``[R, V, 3]`` float32 vertices -> ``(lowest [R], moments [R, 3])`` with moments
-    ``(sum w, sum w x, sum w y)`` of the HUMOS pressure weights w(z) (cop.py)."""
+# The two kernels as torch operators (torch.library.custom_op): opaque to torch.compile,
+# which traces them through their fake (shape-only) versions and compiles the code around them.
+@torch.library.custom_op("humos_sim::ground_moments", mutates_args=())
+def ground_moments(vertices: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``[R, V, 3]`` float32 vertices -> ``(lowest [R], argmin [R] int32, moments [R, 3])``,
+    moments = ``(sum w, sum w x, sum w y)`` of the HUMOS pressure weights w(z) (cop.py)."""
+    from humos_sim.physics import _fused_kernels as kernels  # noqa: PLC0415 (needs triton)
 
-    @staticmethod
-    def forward(ctx, vertices: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        from humos_sim.physics import _fused_kernels as kernels  # noqa: PLC0415 (needs triton)
+    rows, count, _ = vertices.shape
+    lowest = vertices.new_empty(rows)
+    argmin = torch.empty(rows, dtype=torch.int32, device=vertices.device)
+    moments = vertices.new_empty(rows, 3)
+    kernels.ground_moments_fwd[(rows,)](
+        vertices, lowest, argmin, moments, count,
+        COP_W=COP_W, COP_K=COP_K, BLOCK_V=FWD_BLOCK_V, num_warps=FWD_WARPS,
+    )  # fmt: skip
+    return lowest, argmin, moments
 
-        rows, count, _ = vertices.shape
-        lowest = vertices.new_empty(rows)
-        argmin = torch.empty(rows, dtype=torch.int32, device=vertices.device)
-        moments = vertices.new_empty(rows, 3)
-        kernels.ground_moments_fwd[(rows,)](
-            vertices, lowest, argmin, moments, count,
-            COP_W=COP_W, COP_K=COP_K, BLOCK_V=FWD_BLOCK_V, num_warps=FWD_WARPS,
-        )  # fmt: skip
-        ctx.save_for_backward(vertices, argmin)
-        return lowest, moments
 
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, grad_lowest: torch.Tensor, grad_moments: torch.Tensor) -> torch.Tensor:
-        # An unused output gets a zero gradient here (autograd's materialize_grads default).
-        from humos_sim.physics import _fused_kernels as kernels  # noqa: PLC0415 (needs triton)
+@ground_moments.register_fake
+def _ground_moments_fake(vertices):
+    rows = vertices.shape[0]
+    return (vertices.new_empty(rows), vertices.new_empty(rows, dtype=torch.int32),
+            vertices.new_empty(rows, 3))  # fmt: skip
 
-        vertices, argmin = ctx.saved_tensors
-        rows, count, _ = vertices.shape
-        grad = torch.empty_like(vertices)
-        kernels.ground_moments_bwd[(rows,)](
-            vertices, argmin, grad_lowest.contiguous(), grad_moments.contiguous(), grad, count,
-            COP_W=COP_W, COP_K=COP_K, BLOCK_V=BWD_BLOCK_V, num_warps=BWD_WARPS,
-        )  # fmt: skip
-        return grad
+
+@torch.library.custom_op("humos_sim::ground_moments_backward", mutates_args=())
+def ground_moments_backward(
+    vertices: torch.Tensor, argmin: torch.Tensor, grad_lowest: torch.Tensor, grad_moments: torch.Tensor
+) -> torch.Tensor:
+    """The vertex gradient of :func:`ground_moments` from its outputs' gradients."""
+    from humos_sim.physics import _fused_kernels as kernels  # noqa: PLC0415 (needs triton)
+
+    rows, count, _ = vertices.shape
+    grad = torch.empty_like(vertices)
+    kernels.ground_moments_bwd[(rows,)](
+        vertices, argmin, grad_lowest.contiguous(), grad_moments.contiguous(), grad, count,
+        COP_W=COP_W, COP_K=COP_K, BLOCK_V=BWD_BLOCK_V, num_warps=BWD_WARPS,
+    )  # fmt: skip
+    return grad
+
+
+@ground_moments_backward.register_fake
+def _ground_moments_backward_fake(vertices, argmin, grad_lowest, grad_moments):
+    return torch.empty_like(vertices)
+
+
+def _setup_context(ctx, inputs, output) -> None:
+    ctx.save_for_backward(inputs[0], output[1])
+
+
+def _backward(ctx, grad_lowest, grad_argmin, grad_moments):
+    vertices, argmin = ctx.saved_tensors
+    # An output whose gradient autograd did not need arrives as None: it contributes nothing.
+    rows = vertices.shape[0]
+    grad_lowest = vertices.new_zeros(rows) if grad_lowest is None else grad_lowest
+    grad_moments = vertices.new_zeros(rows, 3) if grad_moments is None else grad_moments
+    return ground_moments_backward(vertices, argmin, grad_lowest, grad_moments)
+
+
+ground_moments.register_autograd(_backward, setup_context=_setup_context)
 
 
 def lowest_and_cop(vertices: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -115,7 +139,7 @@ def lowest_and_cop(vertices: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, 
     if vertices.shape[-1] != 3 or vertices.shape[-2] == 0:
         raise ValueError(f"vertices must be [..., T, V>0, 3], got {tuple(vertices.shape)}")
     frames = vertices.shape[:-2]
-    lowest, moments = GroundMoments.apply(vertices.reshape(-1, *vertices.shape[-2:]).contiguous())
+    lowest, _, moments = ground_moments(vertices.reshape(-1, *vertices.shape[-2:]).contiguous())
     supported = support_mask(lowest)
     total = moments[:, 0]
     safe = torch.where(supported, total, torch.ones_like(total))

@@ -1,6 +1,6 @@
 """Fused Triton lowest height / CoP (physics/fused.py) against the torch code.
 
-The parity checks run on CUDA in this process and, on CPU, through Triton's interpreter
+The parity checks (eager, and torch.compile through the fused operators) run on CUDA in this process and, on CPU, through Triton's interpreter
 in a subprocess: ``TRITON_INTERPRET=1`` must be set before the kernels are decorated
 (``triton.jit`` reads it then), which a pytest process that may already hold compiled
 kernels cannot redo. Without triton installed (CI) they are skipped.
@@ -88,6 +88,26 @@ def check_parity(device: str) -> None:
         torch.testing.assert_close(fused_grad, ref_grad, atol=1e-7, rtol=1e-4)
 
 
+def check_compiled(device: str) -> None:
+    """torch.compile (fullgraph) of physics_losses through the fused operators equals eager
+    torch in values and gradients."""
+    import functools  # noqa: PLC0415
+
+    verts = random_vertices((2, 12), 300, device, seed=7)
+    joints = torch.rand(2, 12, NUM_JOINTS, 3).to(device).requires_grad_()
+    masses = torch.rand(300).to(device)
+    compiled = torch.compile(functools.partial(physics_losses, fused=True), fullgraph=True)
+    outs, grads = [], []
+    for losses in (compiled, functools.partial(physics_losses, fused=False)):
+        out = losses(verts, joints, LEARNING_FPS, points=verts, masses=masses)
+        outs.append(out)
+        grads.append(torch.autograd.grad(sum(out.values()), (verts, joints)))
+    for key in outs[1]:
+        torch.testing.assert_close(outs[0][key], outs[1][key], atol=1e-6, rtol=1e-5)
+    for fused_grad, ref_grad in zip(*grads, strict=True):
+        torch.testing.assert_close(fused_grad, ref_grad, atol=1e-7, rtol=1e-4)
+
+
 def test_auto_dispatch_keeps_torch_off_cuda():
     verts = torch.zeros(2, 4, 3)
     assert not use_fused(verts)
@@ -104,7 +124,8 @@ def test_rejects_float64():
 def test_interpreter_matches_torch():
     env = {**os.environ, "TRITON_INTERPRET": "1"}
     env["PYTHONPATH"] = os.pathsep.join(filter(None, (str(REPO), env.get("PYTHONPATH"))))
-    code = "from humos_sim.physics.fused_test import check_parity; check_parity('cpu')"
+    code = ("from humos_sim.physics.fused_test import check_compiled, check_parity; "
+            "check_parity('cpu'); check_compiled('cpu')")
     run = subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600
     )
@@ -116,3 +137,4 @@ def test_interpreter_matches_torch():
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 def test_cuda_matches_torch():
     check_parity("cuda")
+    check_compiled("cuda")
