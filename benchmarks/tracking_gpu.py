@@ -13,8 +13,8 @@ In one run, on one warp device (issue 9):
    (goal >= 0.7), and where the seconds went;
 3. identity groups: the bare step of one batched model of N worlds vs ``--groups`` separate
    models (one identity each) of N / groups worlds stepped one after another;
-4. CPU: ``mujoco.rollout`` of the same jobs on all cores (``--cpu-threads``), and the GPU
-   tracking rate over it (goal >= 100x);
+4. CPU: ``mujoco.rollout`` of the same jobs on all cores (``--cpu-threads``) and on one, and
+   the warm GPU tracking rate over each (goal >= 100x);
 5. pairs: wall time to track ``--pairs`` pairs of ``--duration`` s (and fractions of it, to show
    how the time grows with the count), split into device batches by free memory.
 
@@ -244,12 +244,15 @@ def main() -> int:
     _line("memory per world", f"{per_data / 2**20:.2f} MiB MJWarp data+model, +{io_pair / 2**20:.2f} MiB "
                               f"inputs/outputs of a {args.duration:g} s pair -> {cap} worlds per batch")
     mid = worlds[len(worlds) // 2]
-    state = {"cpu": None}
+    state = {"cpu": None, "cpu1": None}
 
     def cpu_section() -> None:
         cpu_items = repeat(rate_prepared, max(2 * threads, 8))
-        state["cpu"] = cpu_rate(cpu_items, threads, min(args.cpu_steps, args.steps))
-        _line("CPU mujoco.rollout (bare)", f"{state['cpu']:12.0f} steps/s on {threads} threads")
+        nstep = min(args.cpu_steps, args.steps)
+        state["cpu"] = cpu_rate(cpu_items, threads, nstep)
+        state["cpu1"] = cpu_rate(cpu_items[:8], 1, nstep)
+        _line("CPU mujoco.rollout (bare)", f"{state['cpu']:12.0f} steps/s on {threads} threads, "
+                                           f"{state['cpu1']:.0f} on one")
 
     def rates_section() -> None:
         wb.track_prepared(repeat(rate_prepared, 2), config, wb.WarpBackend(options))  # compile outside timing
@@ -260,7 +263,9 @@ def main() -> int:
             text = (f"bare {bare:11.0f} | tracking loop {r['loop']:11.0f} ({r['loop'] / bare:.2f}x) | full path "
                     f"cold {r['cold']:11.0f} ({r['cold'] / bare:.2f}x), warm {r['warm']:11.0f} steps/s "
                     f"({r['warm'] / bare:.2f}x bare")
-            text += f", {r['warm'] / state['cpu']:.0f}x CPU)" if state["cpu"] else ")"
+            if state["cpu"]:
+                text += f", {r['warm'] / state['cpu']:.1f}x CPU, {r['warm'] / state['cpu1']:.0f}x one core"
+            text += ")"
             _line(f"rates @ {nworld} worlds", text)
             _line("", f"seconds cold: {r['cold_parts']} | warm: {r['warm_parts']}")
 
