@@ -63,7 +63,9 @@ def use_fused(vertices: torch.Tensor, fused: bool | None = None) -> bool:
 
 # The two kernels as torch operators (torch.library.custom_op): opaque to torch.compile,
 # which traces them through their fake (shape-only) versions and compiles the code around them.
-@torch.library.custom_op("humos_sim::ground_moments", mutates_args=())
+# Explicit schemas: inferring them from postponed (string) annotations differs across torch versions.
+@torch.library.custom_op("humos_sim::ground_moments", mutates_args=(),
+                         schema="(Tensor vertices) -> (Tensor, Tensor, Tensor)")
 def ground_moments(vertices: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``[R, V, 3]`` float32 vertices -> ``(lowest [R], argmin [R] int32, moments [R, 3])``,
     moments = ``(sum w, sum w x, sum w y)`` of the HUMOS pressure weights w(z) (cop.py)."""
@@ -87,7 +89,8 @@ def _ground_moments_fake(vertices):
             vertices.new_empty(rows, 3))  # fmt: skip
 
 
-@torch.library.custom_op("humos_sim::ground_moments_backward", mutates_args=())
+@torch.library.custom_op("humos_sim::ground_moments_backward", mutates_args=(),
+                         schema="(Tensor vertices, Tensor argmin, Tensor grad_lowest, Tensor grad_moments) -> Tensor")
 def ground_moments_backward(
     vertices: torch.Tensor, argmin: torch.Tensor, grad_lowest: torch.Tensor, grad_moments: torch.Tensor
 ) -> torch.Tensor:
