@@ -12,6 +12,7 @@ gradients atol 1e-6 + rtol 1e-4, under O(1) random upstream gradients.
 
 from __future__ import annotations
 
+import functools
 import os
 import subprocess
 import sys
@@ -74,32 +75,25 @@ def check_parity(device: str) -> None:
         fused_cop = center_of_pressure(verts, fused=True)
         assert torch.equal(fused_cop[0], cop) and torch.equal(fused_cop[1], supported)
 
-    verts = random_vertices((2, 12), 300, device, seed=7)
-    joints = torch.rand(2, 12, NUM_JOINTS, 3).to(device).requires_grad_()
-    masses = torch.rand(300).to(device)
-    outs, grads = [], []
-    for fused in (True, False):
-        out = physics_losses(verts, joints, LEARNING_FPS, points=verts, masses=masses, fused=fused)
-        outs.append(out)
-        grads.append(torch.autograd.grad(sum(out.values()), (verts, joints)))
-    for key in outs[1]:
-        torch.testing.assert_close(outs[0][key], outs[1][key], atol=1e-6, rtol=1e-5)
-    for fused_grad, ref_grad in zip(*grads, strict=True):
-        torch.testing.assert_close(fused_grad, ref_grad, atol=1e-7, rtol=1e-4)
+    assert_losses_match(functools.partial(physics_losses, fused=True), device)
 
 
 def check_compiled(device: str) -> None:
     """torch.compile (fullgraph) of physics_losses through the fused operators equals eager
     torch in values and gradients."""
-    import functools  # noqa: PLC0415
+    compiled = torch.compile(functools.partial(physics_losses, fused=True), fullgraph=True)
+    assert_losses_match(compiled, device)
 
+
+def assert_losses_match(losses, device: str) -> None:
+    """``losses`` (a physics_losses variant) equals eager torch physics_losses in values and
+    in the gradients of their sum, with the vertices as both mesh and ZMP mass points."""
     verts = random_vertices((2, 12), 300, device, seed=7)
     joints = torch.rand(2, 12, NUM_JOINTS, 3).to(device).requires_grad_()
     masses = torch.rand(300).to(device)
-    compiled = torch.compile(functools.partial(physics_losses, fused=True), fullgraph=True)
     outs, grads = [], []
-    for losses in (compiled, functools.partial(physics_losses, fused=False)):
-        out = losses(verts, joints, LEARNING_FPS, points=verts, masses=masses)
+    for variant in (losses, functools.partial(physics_losses, fused=False)):
+        out = variant(verts, joints, LEARNING_FPS, points=verts, masses=masses)
         outs.append(out)
         grads.append(torch.autograd.grad(sum(out.values()), (verts, joints)))
     for key in outs[1]:
