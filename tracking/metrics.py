@@ -155,10 +155,21 @@ def _first_fall(frame_error: np.ndarray, frame_steps: np.ndarray, touches: np.nd
     return step, reason
 
 
+def percentile(values: np.ndarray, q: float) -> float:
+    """``np.percentile(values, q)`` (its default "linear" method) of a 1-D array by an O(n)
+    partial sort: ~10x faster on the per-step arrays of one clip (the GPU path evaluates
+    thousands of clips per batch on one host thread)."""
+    position = q / 100.0 * (values.size - 1)
+    lo = int(position)
+    hi = min(lo + 1, values.size - 1)
+    part = np.partition(values, (lo, hi))
+    return float(part[lo] + (part[hi] - part[lo]) * (position - lo))
+
+
 def _stats(values: np.ndarray) -> tuple[float, float]:
     if values.size == 0:
         return float("nan"), float("nan")
-    return float(values.mean()), float(np.percentile(values, P95))
+    return float(values.mean()), percentile(values, P95)
 
 
 def clip_metrics(ref, layout, dt: float, fail_step, reason: str, joint_error: np.ndarray, rel_error: np.ndarray,

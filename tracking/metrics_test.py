@@ -10,6 +10,7 @@ from tracking.metrics import (
     center_of_pressure,
     find_divergence,
     ground_wrench,
+    percentile,
     replay_warnings,
     window_means,
 )
@@ -100,3 +101,12 @@ def test_replay_names_mujoco_warnings(standing, monkeypatch, tmp_path):
     mujoco.mj_getState(model, data, state, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
     names = replay_warnings(model, state, data.ctrl.copy(), int(mujoco.mjtState.mjSTATE_CTRL))
     assert "mjWARN_BADQVEL" in names
+
+
+@pytest.mark.parametrize("q", [0.0, 50.0, 95.0, 100.0])
+def test_percentile_equals_numpy(q):
+    rng = np.random.default_rng(3)
+    for size in (1, 2, 7, 1000):
+        values = rng.standard_normal(size) ** 2
+        assert abs(percentile(values, q) - np.percentile(values, q)) <= 1e-12 * max(1.0, abs(values).max())
+    assert percentile(np.zeros(5), q) == 0.0
