@@ -49,32 +49,45 @@ def weighted_ground_mean(
 
     Unsupported frames divide by 1 instead of their (vanishing) total weight.
     """
-    total = weights.sum(-1)
-    safe = torch.where(supported, total, torch.ones_like(total))
     moment = torch.einsum("...vk,...v->...k", vertices, weights)[..., :2]
+    return divide_supported(moment, weights.sum(-1), supported)
+
+
+def divide_supported(moment: torch.Tensor, total: torch.Tensor, supported: torch.Tensor) -> torch.Tensor:
+    """``moment [..., 2] / total [...]`` on supported frames, ``moment / 1`` elsewhere."""
+    safe = torch.where(supported, total, torch.ones_like(total))
     return moment / safe[..., None]
 
 
-def center_of_pressure(
+def ground_terms(
     vertices: torch.Tensor, *, fused: bool | None = None
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """HUMOS centre-of-pressure estimate and the support mask.
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Lowest vertex height, HUMOS CoP and support mask of each frame.
 
     Args:
         vertices: ``[..., T, V, 3]`` mesh vertices in m (Z up, ground z = 0).
         fused: through the fused Triton kernels (:mod:`humos_sim.physics.fused`) or the
             torch code; None picks the kernels for float32 CUDA vertices when triton is
-            installed, outside torch.compile.
+            installed (also under torch.compile).
 
     Returns:
-        ``(cop, supported)``: ``cop [..., T, 2]`` ground-plane CoP in m (finite but
-        meaningless where unsupported), ``supported [..., T]`` bool.
+        ``(lowest [..., T], cop [..., T, 2], supported [..., T] bool)``; ``cop`` is finite but
+        meaningless where unsupported.
     """
     from humos_sim.physics import fused as fused_path  # noqa: PLC0415 (fused.py imports cop.py)
 
     if fused_path.use_fused(vertices, fused):
-        _, cop, supported = fused_path.lowest_and_cop(vertices)
-        return cop, supported
+        return fused_path.lowest_and_cop(vertices)
     heights = vertices[..., 2]
-    supported = support_mask(heights.amin(-1))
-    return weighted_ground_mean(vertices, pressure_weights(heights), supported), supported
+    lowest = heights.amin(-1)
+    supported = support_mask(lowest)
+    return lowest, weighted_ground_mean(vertices, pressure_weights(heights), supported), supported
+
+
+def center_of_pressure(
+    vertices: torch.Tensor, *, fused: bool | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """HUMOS centre-of-pressure estimate and the support mask: ``(cop [..., T, 2],
+    supported [..., T])`` of :func:`ground_terms`."""
+    _, cop, supported = ground_terms(vertices, fused=fused)
+    return cop, supported

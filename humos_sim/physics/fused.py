@@ -12,7 +12,7 @@ but reads the vertex tensor once in the forward pass (one Triton kernel: min z w
 index, W = sum w, sum w x, sum w y per frame) and once in the backward pass (one kernel
 that writes the vertex gradient once), instead of the several passes and ``[..., T, V]``
 intermediates of eager torch or inductor. The support mask and the division by W are
-the reference torch functions applied to the per-frame results (``[..., T]``-sized).
+the reference torch functions (``support_mask``, ``divide_supported``) applied to the per-frame results (``[..., T]``-sized).
 
 Differences from the torch code (both measure-zero for real meshes):
 
@@ -35,7 +35,7 @@ from functools import cache
 
 import torch
 
-from humos_sim.physics.cop import COP_K, COP_W, support_mask
+from humos_sim.physics.cop import COP_K, COP_W, divide_supported, support_mask
 
 # Launch configuration: vertices per block of the per-row loop (a power of two, as Triton
 # blocks must be) and warps per program. Ours, the fastest of a sweep on an H100 (triton 3.6,
@@ -144,7 +144,5 @@ def lowest_and_cop(vertices: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, 
     frames = vertices.shape[:-2]
     lowest, _, moments = ground_moments(vertices.reshape(-1, *vertices.shape[-2:]).contiguous())
     supported = support_mask(lowest)
-    total = moments[:, 0]
-    safe = torch.where(supported, total, torch.ones_like(total))
-    cop = moments[:, 1:] / safe[:, None]
+    cop = divide_supported(moments[:, 1:], moments[:, 0], supported)
     return lowest.reshape(frames), cop.reshape(*frames, 2), supported.reshape(frames)

@@ -23,14 +23,8 @@ from __future__ import annotations
 
 import torch
 
-from humos_sim.physics.cop import (
-    SUPPORT_HEIGHT,
-    pressure_weights,
-    support_mask,
-    weighted_ground_mean,
-)
 from humos_sim.constants import GRAVITY
-from humos_sim.physics.fused import lowest_and_cop, use_fused
+from humos_sim.physics.cop import SUPPORT_HEIGHT, ground_terms
 from humos_sim.physics.zmp import zmp
 from humos_sim.skeleton import FOOT_JOINTS
 
@@ -164,20 +158,13 @@ def physics_losses(
         gm_scale: Geman-McClure scale of the dynamic-stability term.
         contact_height: foot-contact height of :func:`slide`, a float or a tensor broadcasting
             against ``[..., T-1, len(FOOT_JOINTS)]`` (e.g. each foot joint's rest height + tolerance).
-        fused: lowest heights and CoP through the fused Triton kernels
-            (:mod:`humos_sim.physics.fused`) or the torch code; None picks the kernels for
-            float32 CUDA vertices when triton is installed, outside torch.compile.
+        fused: lowest heights and CoP through the fused Triton kernels or the torch code
+            (:func:`humos_sim.physics.cop.ground_terms`).
 
     Returns:
         ``{"penetrate", "float", "slide", "dynamic_stability"}`` scalar tensors.
     """
-    if use_fused(vertices, fused):
-        lowest, cop, supported = lowest_and_cop(vertices)
-    else:
-        heights = vertices[..., 2]
-        lowest = heights.amin(-1)
-        supported = support_mask(lowest)
-        cop = weighted_ground_mean(vertices, pressure_weights(heights), supported)
+    lowest, cop, supported = ground_terms(vertices, fused=fused)
     result = zmp(points, masses, fps, variant=variant, gravity=gravity)
     active = supported[..., 1:-1] & result.valid
     return {
