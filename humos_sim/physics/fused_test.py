@@ -82,12 +82,15 @@ def check_compiled(device: str) -> None:
     """torch.compile (fullgraph) of physics_losses through the fused operators equals eager
     torch in values and gradients."""
     compiled = torch.compile(functools.partial(physics_losses, fused=True), fullgraph=True)
-    assert_losses_match(compiled, device)
+    # Inductor's threaded reductions reorder float32 sums run to run: 1.1e-7 seen on a
+    # gradient element of 2.7e-5, so the compiled check allows 1e-6 (GRAD_TOL's atol).
+    assert_losses_match(compiled, device, grad_atol=GRAD_TOL["atol"])
 
 
-def assert_losses_match(losses, device: str) -> None:
+def assert_losses_match(losses, device: str, grad_atol: float = 1e-7) -> None:
     """``losses`` (a physics_losses variant) equals eager torch physics_losses in values and
-    in the gradients of their sum, with the vertices as both mesh and ZMP mass points."""
+    in the gradients of their sum (to ``grad_atol`` + rtol 1e-4), with the vertices as both
+    mesh and ZMP mass points."""
     verts = random_vertices((2, 12), 300, device, seed=7)
     joints = torch.rand(2, 12, NUM_JOINTS, 3).to(device).requires_grad_()
     masses = torch.rand(300).to(device)
@@ -99,7 +102,7 @@ def assert_losses_match(losses, device: str) -> None:
     for key in outs[1]:
         torch.testing.assert_close(outs[0][key], outs[1][key], atol=1e-6, rtol=1e-5)
     for fused_grad, ref_grad in zip(*grads, strict=True):
-        torch.testing.assert_close(fused_grad, ref_grad, atol=1e-7, rtol=1e-4)
+        torch.testing.assert_close(fused_grad, ref_grad, atol=grad_atol, rtol=1e-4)
 
 
 def test_auto_dispatch_keeps_torch_off_cuda():
