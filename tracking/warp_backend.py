@@ -53,8 +53,9 @@ from tracking.rollout import BACKEND_CHOICES
 _NSCALAR = 5  # per-step scalars: sum tau^2, sum |tau|, sum |tau qd|, |residual force|, |residual torque|
 _OVERFLOW_FATAL = 0b1111  # OverflowType NEFC | NJMAX_NNZ | BROADPHASE | NARROWPHASE (mujoco_warp types.py)
 _MAX_BUFFER_DOUBLINGS = 3
-# Engine arrays with a host buffer: the inputs ``_batch_inputs`` fills, the outputs read back.
-_STAGED_INPUTS = ("control", "qfrc", "cum_slot", "frame_slot", "ref_qpos")
+# Engine arrays with a host buffer: the inputs ``_batch_inputs`` fills (qfrc only for jobs with
+# applied forces, the slots and reference only in reduced mode), the outputs read back.
+_REDUCED_INPUTS = ("cum_slot", "frame_slot", "ref_qpos")
 _REDUCED_OUTPUTS = ("cum", "frame_qpos", "frame_xpos", "ref_xpos", "scalars", "diverged", "touch")
 _FULL_OUTPUTS = ("states", "sensors")
 
@@ -276,10 +277,13 @@ class _Engine:
         # Host side of the per-batch inputs and outputs, allocated once per engine (pinned on
         # CUDA: fast asynchronous copies, and no page faults of fresh GiB-sized buffers per batch).
         pinned = wp.get_device(device).is_cuda
+        self._uploads = ("control",) + (("qfrc",) if nqfrc else ()) + (_REDUCED_INPUTS if reduce else ())
+        downloads = (_REDUCED_OUTPUTS if reduce else _FULL_OUTPUTS) if pinned else ()
         self._host = {name: wp.empty(getattr(self, name).shape, dtype=getattr(self, name).dtype, device="cpu",
                                      pinned=pinned)
-                      for name in (_STAGED_INPUTS + (_REDUCED_OUTPUTS if reduce else _FULL_OUTPUTS))
-                      if pinned or name in _STAGED_INPUTS}
+                      for name in self._uploads + downloads}
+        self.bytes_per_world = 0
+        """Device bytes per world it was planned with (set by its builder, for BatchReport)."""
         self.graph = None
         self.warm = False
 
@@ -338,9 +342,7 @@ class _Engine:
                 table = np.stack([np.asarray(getattr(mm, name), dtype=np.float64) for mm in batch.models])
                 rows = table[batch.model_index].reshape(target.shape + tuple(getattr(target.dtype, "_shape_", ())))
                 target.assign(rows.astype(np.float32))
-            staged = ["control"] + (["qfrc"] if batch.qfrc is not None else [])
-            staged += ["cum_slot", "frame_slot", "ref_qpos"] if self.mode == "reduced" else []
-            for name in staged:
+            for name in self._uploads:
                 wp.copy(getattr(self, name), self._host[name])
             self.nsteps.assign(batch.nsteps)
             self.d.overflow.zero_()
