@@ -6,11 +6,13 @@ In one run, on one warp device (issue 9):
    inputs/outputs for a ``--duration`` s clip, and the worlds one batch can hold;
 2. rates at each ``--worlds`` count: steps/s (world-steps per second) of the bare
    ``mujoco_warp.step`` of the same batched model (same identities, CUDA graph of
-   ``--graph-steps`` steps, nothing else), of the tracking device loop alone, and of the full
-   tracking path (host batch arrays, upload, simulate with controls and reductions, download,
-   ``evaluate_reduced``), cold (a first call: it builds the engine) and warm (a second call on
-   the same backend, which reuses it, as every batch after the first does); ratio full / bare
-   (goal >= 0.7), and where the seconds went;
+   ``--graph-steps`` steps), once with the first controls held and once with each step's
+   tracked controls (the humanoids then move, and contact, as in tracking: the denominator of
+   the ratios), of the tracking device loop alone, and of the full tracking path (host batch
+   arrays, upload, simulate with controls and reductions, download, ``evaluate_reduced_batch``),
+   cold (a first call: it builds the engine) and warm (a second call on the same backend, which
+   reuses it, as every batch after the first does); ratio full / bare (goal >= 0.7), and where
+   the seconds went;
 3. identity groups: the bare step of one batched model of N worlds vs ``--groups`` separate
    models (one identity each) of N / groups worlds stepped one after another;
 4. CPU: ``mujoco.rollout`` of the same jobs on all cores (``--cpu-threads``) and on one, and
@@ -34,6 +36,7 @@ Needs the bodies of ``--identities`` in $HUMOS_SIM_CACHE_DIR (or anny to build t
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import platform
 import sys
@@ -81,8 +84,11 @@ def repeat(prepared: list, count: int) -> list:
     return [prepared[k % len(prepared)] for k in range(count)]
 
 
-def bare_step_rate(jobs: list, nstep: int, graph_steps: int, device: str) -> float:
-    """World-steps/s of ``mujoco_warp.step`` alone on the batched model of ``jobs``."""
+def bare_step_rate(jobs: list, nstep: int, graph_steps: int, device: str, controls: bool = False) -> float:
+    """World-steps/s of ``mujoco_warp.step`` alone on the batched model of ``jobs``: with the
+    first step's controls held (``controls`` False), or with each step's controls of the jobs
+    (uploaded once; ``warp_kernels.pre_step`` without reductions copies a step's row to
+    ``ctrl``, ``advance`` counts steps), so that the humanoids move as in the tracking loop."""
     import mujoco_warp as mjw  # noqa: PLC0415
     import warp as wp  # noqa: PLC0415
 
@@ -103,26 +109,53 @@ def bare_step_rate(jobs: list, nstep: int, graph_steps: int, device: str) -> flo
             target.assign(rows.reshape(target.shape + tuple(getattr(target.dtype, "_shape_", ()))).astype(np.float32))
         d = mjw.make_data(models[0], nworld=nworld, nconmax=opts.nconmax, njmax=opts.njmax)
         nq, nv = models[0].nq, models[0].nv
-        d.qpos.assign(np.stack([j.state0[1:1 + nq] for j in jobs]).astype(np.float32))
-        d.qvel.assign(np.stack([j.state0[1 + nq:1 + nq + nv] for j in jobs]).astype(np.float32))
+        qpos0 = np.stack([j.state0[1:1 + nq] for j in jobs]).astype(np.float32)
+        qvel0 = np.stack([j.state0[1 + nq:1 + nq + nv] for j in jobs]).astype(np.float32)
+        d.qpos.assign(qpos0)
+        d.qvel.assign(qvel0)
         nu = models[0].nu
         d.ctrl.assign(np.stack([j.control[0, :nu] for j in jobs]).astype(np.float32))
-        mjw.step(m, d)  # compile, load
+        replays = max(1, nstep // graph_steps)
+        step_fn = functools.partial(mjw.step, m, d)  # held controls
+        if controls:
+            nu, has_mocap = wb._ncontrol_layout(models[0], jobs[0].control.shape[1])
+            rows = replays * graph_steps
+            table = np.empty((nworld, rows, jobs[0].control.shape[1]), dtype=np.float32)
+            for w, j in enumerate(jobs):
+                wb._fill_rows(table[w], j.control)
+            control, counter = wp.array(table, dtype=float), wp.zeros(1, dtype=int)
+            nsteps, unused = wp.full(nworld, rows, dtype=int), wp.zeros((1, 1, 1), dtype=float)
+            empty2, acc = wp.zeros((1, 1), dtype=int), wp.zeros((1, 1), dtype=wp.float64)
+            empty3 = wp.zeros((1, 1, 1), dtype=wp.float64)
+
+            def moving_step() -> None:
+                wp.launch(wb.kernels.pre_step, dim=nworld,
+                          inputs=[m.actuator_gainprm, m.actuator_biasprm, m.actuator_forcerange, d.qpos, d.qvel,
+                                  counter, nsteps, control, unused, nu, has_mocap, 0, 0, 0, empty2, empty2],
+                          outputs=[d.ctrl, d.qfrc_applied, d.mocap_pos, d.mocap_quat, acc, empty3, unused, unused])
+                mjw.step(m, d)
+                wp.launch(wb.kernels.advance, dim=1, inputs=[], outputs=[counter])
+
+            step_fn = moving_step
+        step_fn()  # compile, load
         wp.synchronize_device()
         graph = None
         if wp.get_device(device).is_cuda:
             with wp.ScopedCapture(device=device, force_module_load=False) as capture:
                 for _ in range(graph_steps):
-                    mjw.step(m, d)
+                    step_fn()
             graph = capture.graph
-        replays = max(1, nstep // graph_steps)
+        d.qpos.assign(qpos0)  # time from the initial state (the warm-up and capture stepped it)
+        d.qvel.assign(qvel0)
+        if controls:
+            counter.zero_()
         start = time.perf_counter()
         for _ in range(replays):
             if graph is not None:
                 wp.capture_launch(graph)
             else:
                 for _ in range(graph_steps):
-                    mjw.step(m, d)
+                    step_fn()
         wp.synchronize_device()
         seconds = time.perf_counter() - start
     return nworld * replays * graph_steps / seconds
@@ -259,14 +292,17 @@ def main() -> int:
         for nworld in worlds:
             items = repeat(rate_prepared, nworld)
             bare = bare_step_rate([p.job for p in items], args.steps, args.graph_steps, device)
+            moving = bare_step_rate([p.job for p in items], args.steps, args.graph_steps, device, controls=True)
             r = tracking_rate(items, config, options, device)
-            text = (f"bare {bare:11.0f} | tracking loop {r['loop']:11.0f} ({r['loop'] / bare:.2f}x) | full path "
-                    f"cold {r['cold']:11.0f} ({r['cold'] / bare:.2f}x), warm {r['warm']:11.0f} steps/s "
-                    f"({r['warm'] / bare:.2f}x bare")
+            _line(f"rates @ {nworld} worlds", f"bare step, held controls {bare:11.0f} steps/s | with the tracked "
+                                              f"controls {moving:11.0f} steps/s (the denominator below)")
+            text = (f"tracking loop {r['loop']:11.0f} ({r['loop'] / moving:.2f}x) | full path "
+                    f"cold {r['cold']:11.0f} ({r['cold'] / moving:.2f}x), warm {r['warm']:11.0f} steps/s "
+                    f"({r['warm'] / moving:.2f}x bare")
             if state["cpu"]:
                 text += f", {r['warm'] / state['cpu']:.1f}x CPU, {r['warm'] / state['cpu1']:.0f}x one core"
             text += ")"
-            _line(f"rates @ {nworld} worlds", text)
+            _line("", text)
             _line("", f"seconds cold: {r['cold_parts']} | warm: {r['warm_parts']}")
 
     def groups_section() -> None:

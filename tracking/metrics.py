@@ -145,14 +145,24 @@ def _first_fall(frame_error: np.ndarray, frame_steps: np.ndarray, touches: np.nd
     if bad.size:
         f = int(bad[0])
         step = int(frame_steps[f])
-        reason = (f"fell at t={step * dt:.3f} s: mean joint position error {mean_error[f]:.3f} m "
-                  f"> {config.fall_error_m:g} m")
+        reason = error_fall_reason(step * dt, float(mean_error[f]), config.fall_error_m)
     touched = np.flatnonzero(touches[:limit].any(axis=1))
     if touched.size and (step is None or touched[0] < step):
         step = int(touched[0])
-        names = [layout.touch_bodies[k] for k in np.flatnonzero(touches[step])]
-        reason = f"fell at t={step * dt:.3f} s: {', '.join(names)} touched the ground"
+        reason = touch_fall_reason(step * dt, [layout.touch_bodies[k] for k in np.flatnonzero(touches[step])])
     return step, reason
+
+
+def error_fall_reason(time: float, error: float, threshold: float) -> str:
+    return f"fell at t={time:.3f} s: mean joint position error {error:.3f} m > {threshold:g} m"
+
+
+def touch_fall_reason(time: float, bodies: list[str]) -> str:
+    return f"fell at t={time:.3f} s: {', '.join(bodies)} touched the ground"
+
+
+def divergence_reason(time: float, why: str) -> str:
+    return f"diverged at t={time:.3f} s: {why}"
 
 
 def percentile(values: np.ndarray, q: float) -> float:
@@ -179,20 +189,30 @@ def clip_metrics(ref, layout, dt: float, fail_step, reason: str, joint_error: np
 
     ``effort``: (RMS hinge torque, mean |torque|, mean total |power|) over the tracked steps.
     """
+    tracked = frames.any()
+    mpjpe = 1e3 * float(joint_error[frames].mean()) if tracked else float("nan")
+    relative = 1e3 * float(rel_error[frames].mean()) if tracked else float("nan")
+    return clip_metrics_from(ref.duration, layout, dt, fail_step, reason, mpjpe, relative, int(frames.sum()),
+                             force_stats, torque_stats, effort)
+
+
+def clip_metrics_from(duration: float, layout, dt: float, fail_step, reason: str, mpjpe_mm: float,
+                      relative_mm: float, frames_evaluated: int, force_stats: tuple[float, float],
+                      torque_stats: tuple[float, float], effort: tuple[float, float, float]) -> ClipMetrics:
+    """``clip_metrics`` from the error means over the tracked frames (computed by the caller,
+    e.g. for a whole batch at once)."""
     weight = layout.mass * GRAVITY
     (f_mean, f_p95), (t_mean, t_p95) = force_stats, torque_stats
-    tracked = frames.any()
     return ClipMetrics(
         success=fail_step is None, failure_reason=reason,
-        time_to_fall_s=None if fail_step is None else fail_step * dt, duration_s=ref.duration,
-        mpjpe_mm=1e3 * float(joint_error[frames].mean()) if tracked else float("nan"),
-        mpjpe_root_relative_mm=1e3 * float(rel_error[frames].mean()) if tracked else float("nan"),
+        time_to_fall_s=None if fail_step is None else fail_step * dt, duration_s=duration,
+        mpjpe_mm=mpjpe_mm, mpjpe_root_relative_mm=relative_mm,
         residual_force_mean_n=f_mean, residual_force_p95_n=f_p95,
         residual_force_pct_bw=100 * f_mean / weight, residual_force_p95_pct_bw=100 * f_p95 / weight,
         residual_torque_mean_nm=t_mean, residual_torque_p95_nm=t_p95,
         residual_torque_pct_bwh=100 * t_mean / (weight * layout.height),
         torque_rms_nm=effort[0], torque_abs_mean_nm=effort[1], power_abs_mean_w=effort[2],
-        body_mass_kg=layout.mass, frames_evaluated=int(frames.sum()),
+        body_mass_kg=layout.mass, frames_evaluated=frames_evaluated,
     )
 
 
@@ -217,7 +237,7 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
     fail_step, reason = fall_step, fall_reason
     if div_index is not None and (fail_step is None or div_index <= fail_step):
         fail_step = div_index
-        reason = f"diverged at t={div_index * dt:.3f} s: {div_reason}"
+        reason = divergence_reason(div_index * dt, div_reason)
         if div_reason == STOPPED:
             names = _warning_names(model, job, trajectory, div_index)
             reason += f" {', '.join(names)}" if names else ""

@@ -53,10 +53,15 @@ from tracking.rollout import BACKEND_CHOICES
 _NSCALAR = 5  # per-step scalars: sum tau^2, sum |tau|, sum |tau qd|, |residual force|, |residual torque|
 _OVERFLOW_FATAL = 0b1111  # OverflowType NEFC | NJMAX_NNZ | BROADPHASE | NARROWPHASE (mujoco_warp types.py)
 _MAX_BUFFER_DOUBLINGS = 3
+# Items evaluated at once by evaluate_reduced_batch: temporaries of a few MB, which the allocator
+# reuses from chunk to chunk instead of faulting in fresh pages (ours, measured: 2.8 s per GiB of
+# fresh pages on the 2-core CI machine, against 0.15 s to rewrite them).
+_EVALUATE_CHUNK = 128
 # Engine arrays with a host buffer: the inputs ``_batch_inputs`` fills (qfrc only for jobs with
 # applied forces, the slots and reference only in reduced mode), the outputs read back.
 _REDUCED_INPUTS = ("cum_slot", "frame_slot", "ref_qpos")
-_REDUCED_OUTPUTS = ("cum", "frame_qpos", "frame_xpos", "ref_xpos", "scalars", "diverged", "touch")
+_REDUCED_OUTPUTS = ("cum", "frame_qpos", "joint_error", "relative_error", "hinge_error", "scalars", "diverged",
+                    "touch")
 _FULL_OUTPUTS = ("states", "sensors")
 
 
@@ -171,9 +176,10 @@ def _identity_fields(models: Sequence) -> list[str]:
 
 
 # ---- data in: jobs -> batches -------------------------------------------------------------------
-@dataclasses.dataclass(frozen=True, eq=False)
+@dataclasses.dataclass(eq=False)
 class FramePlan:
-    """What the reduced path records for one job: the reference frames and their windows."""
+    """What the reduced path records for one job: the reference frames and their windows, and
+    the device slots they take (derived once, in ``__post_init__``)."""
 
     frame_steps: np.ndarray
     """(F,) step index of each reference frame (``Reference.frame_steps``)."""
@@ -183,39 +189,85 @@ class FramePlan:
     """``tracking.controller.Layout`` of the job's model (sensor addresses, SMPL body ids)."""
     ref_qpos: np.ndarray
     """(F, nq) reference configuration at each frame's step (its joints are computed on the device)."""
+    nstep: int
+    """Steps of the job."""
+    unique_steps: np.ndarray = dataclasses.field(init=False)
+    """(U,) distinct frame steps: the device records the state at each once (frame slot u)."""
+    frame_index: np.ndarray = dataclasses.field(init=False)
+    """(F,) frame slot of each frame."""
+    lo: np.ndarray = dataclasses.field(init=False)
+    """(F,) first step of each frame's window (as ``tracking.metrics.window_means``)."""
+    hi: np.ndarray = dataclasses.field(init=False)
+    """(F,) one past its last step."""
+    edges: np.ndarray = dataclasses.field(init=False)
+    """(E,) distinct window edges: the device stores the running sums at each (sum slot e)."""
+    edge_index: np.ndarray = dataclasses.field(init=False)
+    """(2, F) sum slots of each frame's lo and hi."""
 
-    def windows(self, nstep: int) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) step bounds of every frame's window, as ``tracking.metrics.window_means``."""
-        lo = np.clip(self.frame_steps - self.half, 0, nstep - 1)
-        hi = np.clip(self.frame_steps + self.half, 0, nstep - 1) + 1
-        return lo, hi
+    def __post_init__(self) -> None:
+        self.unique_steps, self.frame_index = np.unique(self.frame_steps, return_inverse=True)
+        self.lo = np.clip(self.frame_steps - self.half, 0, self.nstep - 1)
+        self.hi = np.clip(self.frame_steps + self.half, 0, self.nstep - 1) + 1
+        self.edges, inverse = np.unique(np.concatenate([self.lo, self.hi]), return_inverse=True)
+        self.edge_index = inverse.reshape(2, -1)
+
+    @property
+    def shape_key(self) -> tuple[int, int]:
+        """(nstep, F): jobs with equal keys are evaluated together (``evaluate_reduced_batch``)."""
+        return self.nstep, int(self.frame_steps.shape[0])
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Reduced:
-    """Device-reduced outcome of one job (what ``evaluate_reduced`` needs)."""
+    """Device-reduced outcomes of n jobs with the same number of steps and of frames (what
+    ``evaluate_reduced`` needs), world-first arrays; ``item(k)`` is job k's as an n = 1 batch."""
 
     frame_qpos: np.ndarray
-    """(F, nq) state at each reference frame's step (time frame_steps * dt)."""
-    frame_xpos: np.ndarray
-    """(F, 22, 3) MuJoCo positions of the SMPL bodies at those states."""
-    ref_xpos: np.ndarray
-    """(F, 22, 3) the same for the reference configuration at those frames."""
+    """(n, F, nq) state at each reference frame's step (time frame_steps * dt)."""
+    joint_error: np.ndarray
+    """(n, F, 22) distance (m) of the MuJoCo positions of the SMPL bodies at those states from
+    theirs in the reference configuration at those frames."""
+    relative_error: np.ndarray
+    """(n, F, 22) the same, both relative to the root body."""
+    hinge_error: np.ndarray
+    """(n, F, nq - 7) |hinge angle - reference| (rad), wrapped to [0, pi]."""
     window_sums: np.ndarray
-    """(F, 12 + 63) per-frame window sums: floor force on the body (3), its torque about the
+    """(n, F, 12 + 63) per-frame window sums: floor force on the body (3), its torque about the
     origin (3), residual force (3) and torque (3), hinge torques (63)."""
     window_steps: np.ndarray
-    """(F,) steps in each window (divide window_sums by it for window means)."""
+    """(n, F) steps in each window (divide window_sums by it for window means)."""
     step_scalars: np.ndarray
-    """(nstep, 5) per step: sum tau^2, sum |tau|, sum |tau qd| over hinges, |residual force|,
-    |residual torque|."""
-    diverged_step: int | None
-    """First step whose resulting state was non-finite or too fast; None if none."""
-    diverged_reason: str
-    first_touch_step: int | None
-    """First step with a floor contact of a body off skeleton.FOOT_SEGMENTS; None if none."""
-    first_touch_mask: int
-    """Bit j set: ``layout.touch_bodies[j]`` touched the floor at that step."""
+    """(n, nstep, 5) float32 per step: sum tau^2, sum |tau|, sum |tau qd| over hinges, |residual
+    force|, |residual torque|."""
+    diverged_step: np.ndarray
+    """(n,) first step whose resulting state was non-finite or too fast; -1 if none."""
+    diverged_code: np.ndarray
+    """(n,) why (``warp_kernels.DIVERGED_*``), where diverged_step >= 0."""
+    first_touch_step: np.ndarray
+    """(n,) first step with a floor contact of a body off skeleton.FOOT_SEGMENTS; -1 if none."""
+    first_touch_mask: np.ndarray
+    """(n,) bit j set: ``layout.touch_bodies[j]`` touched the floor at that step."""
+    max_speed: float
+    """The speed limit the divergence check used (m/s or rad/s)."""
+
+    def __len__(self) -> int:
+        return self.frame_qpos.shape[0]
+
+    def item(self, k: int) -> "Reduced":
+        return self.select(slice(k, k + 1))
+
+    def select(self, rows: slice) -> "Reduced":
+        """The outcomes of jobs ``rows`` (views)."""
+        return Reduced(**{f.name: (getattr(self, f.name)[rows] if f.name != "max_speed" else self.max_speed)
+                          for f in dataclasses.fields(self)})
+
+    def divergence_reason(self, k: int) -> str:
+        code = int(self.diverged_code[k])
+        if code == kernels.DIVERGED_NONFINITE:
+            return "non-finite state"
+        if code == kernels.DIVERGED_SPEED:
+            return f"a speed above {self.max_speed:g} (m/s or rad/s)"
+        return ""
 
 
 def _ncontrol_layout(model, ncontrol: int) -> tuple[int, int]:
@@ -247,25 +299,28 @@ class _Engine:
             z = wp.zeros
             self.step = z(1, dtype=int)
             self.nsteps = z(nworld, dtype=int)
-            self.control = z((nstep, nworld, ncontrol), dtype=float)
-            self.qfrc = z((nstep, nworld, template.nv) if nqfrc else (1, 1, 1), dtype=float)
+            self.control = z((nworld, nstep, ncontrol), dtype=float)
+            self.qfrc = z((nworld, nstep, template.nv) if nqfrc else (1, 1, 1), dtype=float)
             self.has_qfrc = 1 if nqfrc else 0
             self.qpos_init = z((nworld, template.nq), dtype=float)
             self.diverged = z((nworld, 2), dtype=int)
             self.touch = z((nworld, 2), dtype=int)
             nacc = kernels.NACC_FIXED + self.njoint
             self.acc = z((nworld, nacc) if reduce else (1, 1), dtype=wp.float64)
-            self.cum_slot = z((nstep + 1, nworld) if reduce else (1, 1), dtype=int)
-            self.frame_slot = z((nstep + 1, nworld) if reduce else (1, 1), dtype=int)
-            self.cum = z((nslot, nworld, nacc) if reduce else (1, 1, 1), dtype=wp.float64)
-            self.frame_qpos = z((nframe, nworld, template.nq) if reduce else (1, 1, 1), dtype=float)
-            self.frame_xpos = z((nframe, nworld, 22) if reduce else (1, 1, 1), dtype=wp.vec3)
-            self.ref_qpos = z((nframe, nworld, template.nq) if reduce else (1, 1, 1), dtype=float)
-            self.ref_xpos = z((nframe, nworld, 22) if reduce else (1, 1, 1), dtype=wp.vec3)
-            self.scalars = z((nstep, nworld, _NSCALAR) if reduce else (1, 1, 1), dtype=float)
+            self.cum_slot = z((nworld, nstep + 1) if reduce else (1, 1), dtype=int)
+            self.frame_slot = z((nworld, nstep + 1) if reduce else (1, 1), dtype=int)
+            self.cum = z((nworld, nslot, nacc) if reduce else (1, 1, 1), dtype=wp.float64)
+            self.frame_qpos = z((nworld, nframe, template.nq) if reduce else (1, 1, 1), dtype=float)
+            self.frame_xpos = z((nworld, nframe, 22) if reduce else (1, 1, 1), dtype=wp.vec3)
+            self.ref_qpos = z((nworld, nframe, template.nq) if reduce else (1, 1, 1), dtype=float)
+            self.ref_xpos = z((nworld, nframe, 22) if reduce else (1, 1, 1), dtype=wp.vec3)
+            self.joint_error = z((nworld, nframe, 22) if reduce else (1, 1, 1), dtype=float)
+            self.relative_error = z((nworld, nframe, 22) if reduce else (1, 1, 1), dtype=float)
+            self.hinge_error = z((nworld, nframe, self.njoint) if reduce else (1, 1, 1), dtype=float)
+            self.scalars = z((nworld, nstep, _NSCALAR) if reduce else (1, 1, 1), dtype=float)
             nstate = 1 + template.nq + template.nv
-            self.states = z((nstep, nworld, nstate) if full else (1, 1, 1), dtype=float)
-            self.sensors = z((nstep, nworld, template.nsensordata) if full else (1, 1, 1), dtype=float)
+            self.states = z((nworld, nstep, nstate) if full else (1, 1, 1), dtype=float)
+            self.sensors = z((nworld, nstep, template.nsensordata) if full else (1, 1, 1), dtype=float)
             layout = plan_layout
             self.wrench_adr = int(layout.wrench_sensor.start) if reduce else 0
             self.assist_adr = (int(layout.assist_sensor.start)
@@ -360,30 +415,33 @@ class _Engine:
                     for _ in range(self.options.graph_steps):
                         self._iteration()
                 self.graph = capture.graph
-            if use_graph:
-                for _ in range(math.ceil(iterations / self.options.graph_steps)):
-                    wp.capture_launch(self.graph)
-            else:
-                for _ in range(iterations):
-                    self._iteration()
+            replays, rest = divmod(iterations, self.options.graph_steps) if use_graph else (0, iterations)
+            for _ in range(replays):
+                wp.capture_launch(self.graph)
+            for _ in range(rest):  # launched one by one: cheaper than a whole graph past the end
+                self._iteration()
             overflow = int(np.bitwise_or.reduce(self.d.overflow.numpy() & _OVERFLOW_FATAL))
             if self.mode == "reduced":
-                self._reference_kinematics()
+                self._frame_errors()
             wp.synchronize_device()
             return overflow
 
-    def _reference_kinematics(self) -> None:
-        """MuJoCo positions of the SMPL bodies at every world's reference frames (each world
-        with its own identity), by MJWarp forward kinematics after the simulation."""
+    def _frame_errors(self) -> None:
+        """Per-frame joint and hinge errors: MuJoCo positions of the SMPL bodies at every
+        world's reference frames (each world with its own identity, by MJWarp forward
+        kinematics after the simulation) against those of the simulated frames."""
         import mujoco_warp as mjw  # noqa: PLC0415
 
         nq, nbody = self.template.nq, self.body_ids.shape[0]
-        for frame in range(self.ref_qpos.shape[0]):
+        for frame in range(self.ref_qpos.shape[1]):
             wp.launch(kernels.set_frame_qpos, dim=(self.nworld, nq), inputs=[frame, self.ref_qpos],
                       outputs=[self.d.qpos])
             mjw.kinematics(self.m, self.d)
             wp.launch(kernels.get_frame_xpos, dim=(self.nworld, nbody), inputs=[self.d.xpos, frame, self.body_ids],
                       outputs=[self.ref_xpos])
+        wp.launch(kernels.frame_errors, dim=(self.nworld, self.ref_qpos.shape[1]),
+                  inputs=[self.frame_xpos, self.ref_xpos, self.frame_qpos, self.ref_qpos],
+                  outputs=[self.joint_error, self.relative_error, self.hinge_error])
 
 
 def _fill_rows(out: np.ndarray, values: np.ndarray) -> None:
@@ -402,7 +460,8 @@ def _bytes_per_world(nstep: int, nframe: int, nslot: int, ncontrol: int, nq: int
     total = 4 * nstep * ncontrol + (4 * nstep * nv if nqfrc else 0) + 4 * (nq + 8)
     if mode == "reduced":
         nacc = kernels.NACC_FIXED + njoint
-        total += 8 * (nstep + 1) + 8 * nacc * (nslot + 1) + 4 * nframe * 2 * (nq + 66) + 4 * nstep * _NSCALAR
+        frames = 2 * (nq + 66) + 2 * 22 + njoint  # qpos and xpos of sim and reference, errors
+        total += 8 * (nstep + 1) + 8 * nacc * (nslot + 1) + 4 * nframe * frames + 4 * nstep * _NSCALAR
     else:
         total += 4 * nstep * (1 + nq + nv + nsensor)
     return total
@@ -518,60 +577,59 @@ class WarpBackend:
         from tracking.rollout import Trajectory  # noqa: PLC0415
 
         out = [None] * len(jobs)
-        for idx, engine, result in self._batches(jobs, None, "full", progress):
-            nstep = max(jobs[i].nstep for i in idx)
-            states = engine.download("states")[:nstep]
-            sensors = engine.download("sensors")[:nstep]
+        for idx, engine in self._batches(jobs, None, "full", progress):
+            states, sensors = engine.download("states"), engine.download("sensors")
             for w, i in enumerate(idx):
                 job = jobs[i]
                 state = np.zeros((job.nstep, job.state0.size))
-                ncols = states.shape[2]
-                state[:, :ncols] = states[:job.nstep, w]
-                out[i] = Trajectory(state=state, sensordata=sensors[:job.nstep, w].astype(np.float64))
+                state[:, :states.shape[2]] = states[w, :job.nstep]
+                out[i] = Trajectory(state=state, sensordata=sensors[w, :job.nstep].astype(np.float64))
         return out
 
     def run_reduced(self, jobs: Sequence, plans: Sequence[FramePlan],
                     progress: Callable[[int], None] | None = None) -> list[Reduced]:
-        """Every job's device-reduced outcome (see ``Reduced``)."""
+        """Every job's device-reduced outcome (a ``Reduced`` of one job each)."""
         out = [None] * len(jobs)
         for idx, reduced in self.iter_reduced(jobs, plans, progress):
-            for i, r in zip(idx, reduced):
-                out[i] = r
+            for k, i in enumerate(idx):
+                out[i] = reduced.item(k)
         return out
 
     def iter_reduced(self, jobs: Sequence, plans: Sequence[FramePlan],
                      progress: Callable[[int], None] | None = None):
-        """Yield (job indices, their ``Reduced``) batch by batch; the next batch is simulated
-        only when the caller asks for it (so the caller may evaluate meanwhile, in a thread)."""
-        for idx, engine, slots in self._batches(jobs, plans, "reduced", progress):
-            out = []
-            nstep = max(jobs[i].nstep for i in idx)
+        """Yield (job indices, their ``Reduced``) per batch and per ``FramePlan.shape_key``
+        within it; the next batch is simulated only when the caller asks for it (so the caller
+        may evaluate meanwhile, in a thread). The arrays are copies: the engine's buffers are
+        reused by the next batch."""
+        for idx, engine in self._batches(jobs, plans, "reduced", progress):
             cum, frame_qpos = engine.download("cum"), engine.download("frame_qpos")
-            frame_xpos, ref_xpos = engine.download("frame_xpos"), engine.download("ref_xpos")
-            scalars = engine.download("scalars")[:nstep]
+            errors = [engine.download(name) for name in ("joint_error", "relative_error", "hinge_error")]
+            scalars = engine.download("scalars")
             diverged, touch = engine.download("diverged"), engine.download("touch")
+            groups: dict[tuple, list[int]] = {}
             for w, i in enumerate(idx):
-                job = jobs[i]
-                frame_index, cum_index, lo, hi = slots[w]
-                sums = cum[cum_index[1], w] - cum[cum_index[0], w]
-                div = int(diverged[w, 0])
-                reason = {kernels.DIVERGED_NONFINITE: "non-finite state",
-                          kernels.DIVERGED_SPEED: f"a speed above {self.max_speed:g} (m/s or rad/s)"}.get(
-                    int(diverged[w, 1]), "")
-                out.append(Reduced(
-                    frame_qpos=frame_qpos[frame_index, w].astype(np.float64),
-                    frame_xpos=frame_xpos[frame_index, w].astype(np.float64),
-                    ref_xpos=ref_xpos[frame_index, w].astype(np.float64),
-                    window_sums=sums, window_steps=(hi - lo).astype(np.float64),
-                    step_scalars=scalars[:job.nstep, w].astype(np.float64),
-                    diverged_step=div if div >= 0 else None, diverged_reason=reason if div >= 0 else "",
-                    first_touch_step=int(touch[w, 0]) if touch[w, 0] >= 0 else None,
-                    first_touch_mask=int(touch[w, 1]) if touch[w, 0] >= 0 else 0))
-            yield idx, out
+                groups.setdefault(plans[i].shape_key, []).append(w)
+            for (nstep, _), worlds in groups.items():
+                w = np.asarray(worlds)
+                group_plans = [plans[idx[k]] for k in worlds]
+                frames = np.stack([p.frame_index for p in group_plans])
+                edges = np.stack([p.edge_index for p in group_plans])
+                rows = w[:, None]
+                yield [idx[k] for k in worlds], Reduced(
+                    frame_qpos=frame_qpos[rows, frames].astype(np.float64),
+                    joint_error=errors[0][rows, frames].astype(np.float64),
+                    relative_error=errors[1][rows, frames].astype(np.float64),
+                    hinge_error=errors[2][rows, frames].astype(np.float64),
+                    window_sums=cum[rows, edges[:, 1]] - cum[rows, edges[:, 0]],
+                    window_steps=np.stack([p.hi - p.lo for p in group_plans]).astype(np.float64),
+                    step_scalars=scalars[w, :nstep],
+                    diverged_step=diverged[w, 0], diverged_code=diverged[w, 1],
+                    first_touch_step=touch[w, 0], first_touch_mask=touch[w, 1],
+                    max_speed=self.max_speed)
 
     # ---- batching ----
     def _batches(self, jobs, plans, mode, progress):
-        """Yield (job indices, engine after the run, per-world slot info) batch by batch."""
+        """Yield (job indices, engine after the run) batch by batch."""
         import time  # noqa: PLC0415
 
         groups: dict[tuple, list[int]] = {}
@@ -625,7 +683,7 @@ class WarpBackend:
                     build = 0.0
                     done.extend(idx)
                     t3 = time.perf_counter()
-                    yield idx, engine, batch.slots
+                    yield idx, engine
                     report.output_seconds = time.perf_counter() - t3
                     if progress is not None:
                         progress(len(idx))
@@ -659,9 +717,7 @@ class _BatchInput:
     cum_slot: np.ndarray | None = None
     frame_slot: np.ndarray | None = None
     ref_qpos: np.ndarray | None = None
-    """(engine nframe, nworld, nq) float32 reference configuration at each distinct frame step."""
-    slots: list | None = None
-    """Per job (frame index, (lo slot, hi slot), lo, hi) to read the reduced outputs."""
+    """(nworld, engine nframe, nq) float32 reference configuration at each distinct frame step."""
 
 
 def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
@@ -679,9 +735,9 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
     if getattr(jobs[idx[0]], "qfrc_applied", None) is not None:
         qfrc = engine.staging("qfrc")
     for w, i in enumerate(padded):
-        _fill_rows(control[:, w], jobs[i].control)
+        _fill_rows(control[w], jobs[i].control)
         if qfrc is not None:
-            _fill_rows(qfrc[:, w], jobs[i].qfrc_applied)
+            _fill_rows(qfrc[w], jobs[i].qfrc_applied)
     state0 = np.stack([jobs[i].state0 for i in padded])
     nsteps = np.array([jobs[i].nstep for i in padded], dtype=np.int32)
     nsteps[len(idx):] = 0  # padding worlds record nothing
@@ -697,17 +753,14 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
     batch.ref_qpos = engine.staging("ref_qpos")
     batch.ref_qpos.fill(0.0)
     batch.ref_qpos[:, :, 3] = 1.0  # unit quaternions in unused rows
-    batch.slots = []
     for w, i in enumerate(idx):
-        plan, n = plans[i], jobs[i].nstep
-        frames = np.unique(plan.frame_steps)
-        batch.ref_qpos[:len(frames), w] = plan.ref_qpos[np.searchsorted(plan.frame_steps, frames)]
-        lo, hi = plan.windows(n)
-        edges, inverse = np.unique(np.concatenate([lo, hi]), return_inverse=True)
-        batch.cum_slot[edges, w] = np.arange(len(edges))
-        unique_steps, frame_index = np.unique(plan.frame_steps, return_inverse=True)
-        batch.frame_slot[unique_steps, w] = np.arange(len(unique_steps))
-        batch.slots.append((frame_index, (inverse[:len(lo)], inverse[len(lo):]), lo, hi))
+        plan = plans[i]
+        if plan.nstep != jobs[i].nstep:
+            raise InputError(f"frame plan {i}: nstep {plan.nstep} differs from its job's {jobs[i].nstep}")
+        nunique = plan.unique_steps.shape[0]
+        batch.ref_qpos[w, plan.frame_index] = plan.ref_qpos
+        batch.cum_slot[w, plan.edges] = np.arange(plan.edges.shape[0])
+        batch.frame_slot[w, plan.unique_steps] = np.arange(nunique)
     return batch
 
 
@@ -717,68 +770,104 @@ def frame_plan(prepared, config) -> FramePlan:
     ref = prepared.reference
     half = max(int(round(0.5 / (ref.fps * config.timestep))), 0)
     return FramePlan(frame_steps=np.asarray(ref.frame_steps), half=half, layout=prepared.layout,
-                     ref_qpos=ref.qpos[ref.frame_steps])
+                     ref_qpos=ref.qpos[ref.frame_steps], nstep=ref.nstep)
 
 
-def evaluate_reduced(prepared, reduced: Reduced, config, backend: str = "warp", config_dict: dict | None = None):
-    """The TrackResult of one item from its ``Reduced`` outcome: ``tracking.metrics.evaluate``'s
-    definitions, applied to the sums and samples the device kept instead of every step.
-    ``config_dict``: ``config.to_dict()`` computed once by a caller evaluating many items."""
+def evaluate_reduced(prepared, reduced: Reduced, config, backend: str = "warp"):
+    """The TrackResult of one item from its ``Reduced`` outcome (a batch of one)."""
+    return evaluate_reduced_batch([prepared], reduced, config, backend)[0]
+
+
+def evaluate_reduced_batch(prepared: Sequence, reduced: Reduced, config, backend: str = "warp",
+                           config_dict: dict | None = None) -> list:
+    """TrackResults of n items (equal nstep and frame count) from their ``Reduced`` outcome:
+    ``tracking.metrics.evaluate``'s definitions, applied to the sums and samples the device kept
+    instead of every step, vectorised over the items (the GPU path evaluates thousands per
+    batch on one host thread). ``config_dict``: ``config.to_dict()``, computed once by a caller
+    evaluating many batches."""
+    if len(reduced) != len(prepared):
+        raise InputError(f"reduced: {len(reduced)} outcomes for {len(prepared)} items")
+    config_dict = config.to_dict() if config_dict is None else config_dict
+    out = []
+    for start in range(0, len(prepared), _EVALUATE_CHUNK):
+        rows = slice(start, start + _EVALUATE_CHUNK)
+        out.extend(_evaluate_chunk(prepared[rows], reduced.select(rows), config, backend, config_dict))
+    return out
+
+
+def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, config_dict: dict) -> list:
     from humos_sim.constants import GRAVITY  # noqa: PLC0415
-    from tracking.metrics import _first_fall, _stats, center_of_pressure, clip_metrics  # noqa: PLC0415
+    from tracking import metrics as tm  # noqa: PLC0415
     from tracking.result import TrackResult  # noqa: PLC0415
 
-    layout, ref = prepared.layout, prepared.reference
-    dt, nstep = ref.dt, ref.nstep
-    div_index = reduced.diverged_step
-    limit = nstep if div_index is None else div_index
-    steps = ref.frame_steps
-    sim_joints, ref_joints = reduced.frame_xpos, reduced.ref_xpos
-    joint_error = np.linalg.norm(sim_joints - ref_joints, axis=-1)
-    rel_error = np.linalg.norm((sim_joints - sim_joints[:, :1]) - (ref_joints - ref_joints[:, :1]), axis=-1)
-    touches = np.zeros((nstep, len(layout.touch_bodies)), dtype=bool)
-    if reduced.first_touch_step is not None:
-        bits = [(reduced.first_touch_mask >> j) & 1 for j in range(len(layout.touch_bodies))]
-        touches[reduced.first_touch_step] = np.array(bits, dtype=bool)
-    fall_step, fall_reason = _first_fall(np.nan_to_num(joint_error, nan=np.inf), steps, touches, layout,
-                                         config, limit, dt)
-    fail_step, reason = fall_step, fall_reason
-    if div_index is not None and (fail_step is None or div_index <= fail_step):
-        fail_step = div_index
-        reason = f"diverged at t={div_index * dt:.3f} s: {reduced.diverged_reason}"
-    end = nstep if fail_step is None else fail_step
+    n = len(prepared)
+    refs = [p.reference for p in prepared]
+    nstep, dt = refs[0].nstep, refs[0].dt
+    if any(r.nstep != nstep or r.num_frames != refs[0].num_frames for r in refs):
+        raise InputError("prepared: items of one evaluate_reduced_batch need equal nstep and frame counts")
+    steps = np.stack([r.frame_steps for r in refs])
+    joint_error, rel_error = reduced.joint_error, reduced.relative_error
 
-    means = reduced.window_sums / reduced.window_steps[:, None]
-    mean_force, mean_torque = means[:, 0:3], means[:, 3:6]
-    weight = layout.mass * GRAVITY
-    qpos = reduced.frame_qpos
-    arrays = {
-        "frame_times": ref.frame_times,
-        "qpos": qpos,
-        "ref_qpos": ref.qpos[steps],
-        "joint_error_m": joint_error,
-        "hinge_error_rad": np.abs((qpos[:, 7:] - ref.qpos[steps, 7:] + np.pi) % (2 * np.pi) - np.pi),
-        "ground_force": mean_force,
-        "ground_torque": mean_torque,
-        "cop": center_of_pressure(mean_force, mean_torque, config.min_support_fraction * weight),
-        "residual_force": means[:, 6:9],
-        "residual_torque": means[:, 9:12],
-        "joint_torque": means[:, kernels.NACC_FIXED:],
-    }
-    frames = steps < end
-    scalars = reduced.step_scalars[:end]
-    assisted = layout.assist_sensor.stop > layout.assist_sensor.start
-    f_mean, f_p95 = _stats(scalars[:, 3] if assisted else np.zeros(end))
-    t_mean, t_p95 = _stats(scalars[:, 4] if assisted else np.zeros(end))
-    nj = layout.joint_kp.shape[0]
-    effort = ((float(np.sqrt(scalars[:, 0].sum() / (end * nj))), float(scalars[:, 1].sum() / (end * nj)),
-               float(scalars[:, 2].mean())) if end else (float("nan"),) * 3)
-    metrics = clip_metrics(ref, layout, dt, fail_step, reason, joint_error, rel_error, frames,
-                           (f_mean, f_p95), (t_mean, t_p95), effort)
-    return TrackResult(motion=prepared.motion_name, identity=prepared.identity.to_dict(),
-                       identity_label=prepared.identity.label,
-                       config={**(config.to_dict() if config_dict is None else config_dict), "backend": backend},
-                       metrics=metrics, arrays=arrays)
+    # failure (tracking.metrics.evaluate): the first fall (_first_fall) or divergence
+    div = reduced.diverged_step
+    limit = np.where(div >= 0, div, nstep)
+    mean_error = np.nan_to_num(joint_error, nan=np.inf).mean(axis=2)
+    bad = (mean_error > config.fall_error_m) & (steps < limit[:, None])
+    first_bad = np.where(bad.any(axis=1), bad.argmax(axis=1), -1)
+    fail: list = [None] * n
+    reasons = [""] * n
+    for k, p in enumerate(prepared):
+        f, touch, step = int(first_bad[k]), int(reduced.first_touch_step[k]), None
+        if f >= 0:
+            step = int(steps[k, f])
+            reasons[k] = tm.error_fall_reason(step * dt, float(mean_error[k, f]), config.fall_error_m)
+        if 0 <= touch < limit[k] and (step is None or touch < step):
+            step, mask = touch, int(reduced.first_touch_mask[k])
+            bodies = [name for j, name in enumerate(p.layout.touch_bodies) if (mask >> j) & 1]
+            reasons[k] = tm.touch_fall_reason(step * dt, bodies)
+        if div[k] >= 0 and (step is None or div[k] <= step):
+            step = int(div[k])
+            reasons[k] = tm.divergence_reason(step * dt, reduced.divergence_reason(k))
+        fail[k] = step
+    end = np.array([nstep if f is None else f for f in fail])
+
+    frames = steps < end[:, None]
+    nframes = frames.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        count = np.where(nframes > 0, nframes * joint_error.shape[2], np.nan)
+        mpjpe = 1e3 * np.where(frames[..., None], joint_error, 0.0).sum(axis=(1, 2)) / count
+        relative = 1e3 * np.where(frames[..., None], rel_error, 0.0).sum(axis=(1, 2)) / count
+    means = reduced.window_sums / reduced.window_steps[..., None]
+    weight = np.array([p.layout.mass * GRAVITY for p in prepared])
+    min_fz = np.repeat(config.min_support_fraction * weight, steps.shape[1])
+    cop = tm.center_of_pressure(means[..., 0:3].reshape(-1, 3), means[..., 3:6].reshape(-1, 3), min_fz)
+    cop = cop.reshape(n, -1, 2)
+    assisted = prepared[0].layout.assist_sensor.stop > prepared[0].layout.assist_sensor.start
+    nj = prepared[0].layout.joint_kp.shape[0]
+    out = []
+    for k, p in enumerate(prepared):
+        e = int(end[k])
+        scalars = reduced.step_scalars[k, :e]
+        sums = scalars.sum(axis=0, dtype=np.float64)
+        if e == 0:
+            force_stats = torque_stats = (float("nan"),) * 2
+            effort = (float("nan"),) * 3
+        else:  # residual statistics as tracking.metrics._stats (zero residual without assist)
+            force_stats, torque_stats = ((float(sums[c] / e), tm.percentile(scalars[:, c].astype(np.float64), tm.P95))
+                                         if assisted else (0.0, 0.0) for c in (3, 4))
+            effort = (float(np.sqrt(sums[0] / (e * nj))), float(sums[1] / (e * nj)), float(sums[2] / e))
+        metrics = tm.clip_metrics_from(refs[k].duration, p.layout, dt, fail[k], reasons[k], float(mpjpe[k]),
+                                       float(relative[k]), int(nframes[k]), force_stats, torque_stats, effort)
+        arrays = {
+            "frame_times": refs[k].frame_times, "qpos": reduced.frame_qpos[k], "ref_qpos": refs[k].qpos[steps[k]],
+            "joint_error_m": joint_error[k], "hinge_error_rad": reduced.hinge_error[k],
+            "ground_force": means[k, :, 0:3], "ground_torque": means[k, :, 3:6], "cop": cop[k],
+            "residual_force": means[k, :, 6:9], "residual_torque": means[k, :, 9:12],
+            "joint_torque": means[k, :, kernels.NACC_FIXED:],
+        }
+        out.append(TrackResult(motion=p.motion_name, identity=p.identity.to_dict(), identity_label=p.identity.label,
+                               config={**config_dict, "backend": backend}, metrics=metrics, arrays=arrays))
+    return out
 
 
 def prepare_items(items: Sequence[tuple], config) -> list:
@@ -821,10 +910,11 @@ def track_prepared(prepared: Sequence, config, runner: WarpBackend,
 
     config_dict = config.to_dict()
 
-    def evaluate_batch(idx: list[int], reduced: list) -> None:
-        for i, r in zip(idx, reduced):
-            k = runnable[i]
-            results[k] = evaluate_reduced(prepared[k], r, config, config_dict=config_dict)
+    def evaluate_batch(idx: list[int], reduced: Reduced) -> None:
+        items = [runnable[i] for i in idx]
+        for k, result in zip(items, evaluate_reduced_batch([prepared[k] for k in items], reduced, config,
+                                                           config_dict=config_dict)):
+            results[k] = result
 
     jobs = [prepared[k].job for k in runnable]
     plans = [frame_plan(prepared[k], config) for k in runnable]

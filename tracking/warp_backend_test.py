@@ -134,6 +134,24 @@ def test_pathological_item_fails_alone(runs):
     assert all(m.success for m in good)
 
 
+def test_batch_evaluation_equals_one_by_one(runs):
+    """evaluate_reduced_batch over the three outcomes of one batch (two identities, one failing
+    item) gives each item's own evaluate_reduced, and iter_reduced yields them as one group."""
+    config, prepared = runs["config"], runs["prepared"]
+    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
+    groups = list(backend.iter_reduced(runs["jobs"], runs["plans"]))
+    assert len(groups) == 1 and groups[0][0] == [0, 1, 2] and len(groups[0][1]) == 3
+    together = wb.evaluate_reduced_batch(prepared, groups[0][1], config)
+    for k, (p, r) in enumerate(zip(prepared, runs["reduced"])):
+        alone = wb.evaluate_reduced(p, r, config)
+        assert dataclasses.asdict(together[k].metrics) == dataclasses.asdict(alone.metrics)
+        for key, value in alone.arrays.items():
+            assert np.array_equal(together[k].arrays[key], value, equal_nan=True), key
+    assert not together[2].metrics.success and together[0].metrics.success
+    with pytest.raises(InputError, match="reduced"):
+        wb.evaluate_reduced_batch(prepared[:2], groups[0][1], config)
+
+
 def test_batch_split_gives_same_results(runs):
     config, jobs, plans = runs["config"], runs["jobs"][:2], runs["plans"][:2]
     backend = wb.WarpBackend(wb.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
@@ -157,7 +175,8 @@ def test_engine_reused_across_calls(runs):
     assert [r.build_seconds > 0 for r in backend.reports] == [True, False, True]
     for a, b in zip(first, again):
         assert np.array_equal(a.frame_qpos, b.frame_qpos) and np.array_equal(a.window_sums, b.window_sums)
-        assert np.array_equal(a.step_scalars, b.step_scalars) and a.first_touch_step == b.first_touch_step
+        assert np.array_equal(a.step_scalars, b.step_scalars)
+        assert np.array_equal(a.first_touch_step, b.first_touch_step)
     assert np.allclose(other[0].frame_qpos, first[0].frame_qpos, atol=1e-6)  # float32, batch-size order
     backend.release()
     assert backend._engine_cache is None

@@ -5,9 +5,14 @@ running sums at frame-window edges, the state at reference frames, hinge-torque 
 ``mujoco_warp.step``, ``post_step`` (floor wrench and residual from the sensors, joint positions
 at reference frames, divergence, first non-foot floor contact) and ``advance`` (the device step
 counter); after the loop, ``set_frame_qpos`` / ``get_frame_xpos`` around ``mujoco_warp.kinematics``
-give the reference joint positions. Arguments are grouped as in mujoco_warp: model, data in,
-inputs, data out, outputs. Tested through ``tracking/warp_backend_test.py`` (CPU device; CUDA
-with the ``gpu`` marker).
+give the reference joint positions and ``frame_errors`` the per-frame joint and hinge errors.
+Arguments are grouped as in mujoco_warp: model, data in, inputs, data out, outputs.
+
+Per-step and per-frame arrays are world-major ([world, step or frame, ...]): each world's rows
+are contiguous on the host, which fills and reads them with one copy per world (step-major host
+views are strided, ~5x slower to fill), and a thread's reads of its own row stay within a few
+cache sectors. Tested through ``tracking/warp_backend_test.py`` (CPU device; CUDA with the
+``gpu`` marker).
 """
 
 import warp as wp
@@ -16,6 +21,7 @@ from mujoco_warp._src.types import vec10
 DIVERGED_NONFINITE = wp.constant(1)
 DIVERGED_SPEED = wp.constant(2)
 NACC_FIXED = wp.constant(12)  # running-sum columns before the hinge torques: force 3, torque 3, residual 6
+TWO_PI = wp.constant(6.283185307179586)
 
 
 # ---- kernels -----------------------------------------------------------------------------------
@@ -55,27 +61,27 @@ def pre_step(
     sums before step k, then add step k's hinge torques (MuJoCo's position-actuator force)."""
     worldid = wp.tid()
     step = step_in[0]
-    row = wp.min(step, control_in.shape[0] - 1)
+    row = wp.min(step, control_in.shape[1] - 1)
     for i in range(nu):
-        ctrl_out[worldid, i] = control_in[row, worldid, i]
+        ctrl_out[worldid, i] = control_in[worldid, row, i]
     if has_mocap:
-        mocap_pos_out[worldid, 0] = wp.vec3(control_in[row, worldid, nu], control_in[row, worldid, nu + 1],
-                                            control_in[row, worldid, nu + 2])
-        mocap_quat_out[worldid, 0] = wp.quat(control_in[row, worldid, nu + 3], control_in[row, worldid, nu + 4],
-                                             control_in[row, worldid, nu + 5], control_in[row, worldid, nu + 6])
+        mocap_pos_out[worldid, 0] = wp.vec3(control_in[worldid, row, nu], control_in[worldid, row, nu + 1],
+                                            control_in[worldid, row, nu + 2])
+        mocap_quat_out[worldid, 0] = wp.quat(control_in[worldid, row, nu + 3], control_in[worldid, row, nu + 4],
+                                             control_in[worldid, row, nu + 5], control_in[worldid, row, nu + 6])
     if has_qfrc:
         for i in range(qfrc_in.shape[2]):
-            qfrc_applied_out[worldid, i] = qfrc_in[row, worldid, i]
-    if reduce == 0 or step >= cum_slot_in.shape[0]:
+            qfrc_applied_out[worldid, i] = qfrc_in[worldid, row, i]
+    if reduce == 0 or step >= cum_slot_in.shape[1]:
         return
-    slot = cum_slot_in[step, worldid]
+    slot = cum_slot_in[worldid, step]
     if slot >= 0:
         for c in range(acc_out.shape[1]):
-            cum_out[slot, worldid, c] = acc_out[worldid, c]
-    frame = frame_slot_in[step, worldid]
+            cum_out[worldid, slot, c] = acc_out[worldid, c]
+    frame = frame_slot_in[worldid, step]
     if frame >= 0:
         for i in range(qpos_in.shape[1]):
-            frame_qpos_out[frame, worldid, i] = qpos_in[worldid, i]
+            frame_qpos_out[worldid, frame, i] = qpos_in[worldid, i]
     if step >= nstep_in[worldid]:
         return
     gain_id = worldid % actuator_gainprm.shape[0]
@@ -95,9 +101,9 @@ def pre_step(
         sq += tau * tau
         ab += wp.abs(tau)
         power += wp.abs(tau * qd)
-    scalar_out[step, worldid, 0] = sq
-    scalar_out[step, worldid, 1] = ab
-    scalar_out[step, worldid, 2] = power
+    scalar_out[worldid, step, 0] = sq
+    scalar_out[worldid, step, 1] = ab
+    scalar_out[worldid, step, 2] = power
 
 
 @wp.kernel
@@ -135,22 +141,22 @@ def post_step(
     that diverged is put back at its initial pose, so it cannot disturb the shared buffers."""
     worldid = wp.tid()
     step = step_in[0]
-    if reduce and step < frame_slot_in.shape[0]:
-        frame = frame_slot_in[step, worldid]
+    if reduce and step < frame_slot_in.shape[1]:
+        frame = frame_slot_in[worldid, step]
         if frame >= 0:  # also at step nstep: the last frame's state was stepped once more for its FK
             for j in range(body_ids.shape[0]):
-                frame_xpos_out[frame, worldid, j] = xpos_in[worldid, body_ids[j]]
+                frame_xpos_out[worldid, frame, j] = xpos_in[worldid, body_ids[j]]
     if step >= nstep_in[worldid]:
         return
     if full:
-        state_out[step, worldid, 0] = float(step + 1) * timestep
+        state_out[worldid, step, 0] = float(step + 1) * timestep
         nq = qpos_out.shape[1]
         for i in range(nq):
-            state_out[step, worldid, 1 + i] = qpos_out[worldid, i]
+            state_out[worldid, step, 1 + i] = qpos_out[worldid, i]
         for i in range(qvel_out.shape[1]):
-            state_out[step, worldid, 1 + nq + i] = qvel_out[worldid, i]
+            state_out[worldid, step, 1 + nq + i] = qvel_out[worldid, i]
         for i in range(sensordata_in.shape[1]):
-            sensor_out[step, worldid, i] = sensordata_in[worldid, i]
+            sensor_out[worldid, step, i] = sensordata_in[worldid, i]
     if reduce:
         # floor_wrench: what the body exerts on the floor, about the contact centroid point
         force = -wp.vec3(sensordata_in[worldid, wrench_adr + 1], sensordata_in[worldid, wrench_adr + 2],
@@ -171,8 +177,8 @@ def post_step(
             for c in range(3):
                 acc_out[worldid, 6 + c] += wp.float64(res_f[c])
                 acc_out[worldid, 9 + c] += wp.float64(res_t[c])
-            scalar_out[step, worldid, 3] = wp.length(res_f)
-            scalar_out[step, worldid, 4] = wp.length(res_t)
+            scalar_out[worldid, step, 3] = wp.length(res_f)
+            scalar_out[worldid, step, 4] = wp.length(res_t)
     if touch_out[worldid, 0] < 0:
         mask = int(0)
         for j in range(touch_adr.shape[0]):
@@ -218,7 +224,7 @@ def set_frame_qpos(
     qpos_out: wp.array2d(dtype=float),
 ):
     worldid, i = wp.tid()
-    qpos_out[worldid, i] = ref_qpos_in[frame, worldid, i]
+    qpos_out[worldid, i] = ref_qpos_in[worldid, frame, i]
 
 
 @wp.kernel
@@ -232,4 +238,31 @@ def get_frame_xpos(
     ref_xpos_out: wp.array3d(dtype=wp.vec3),
 ):
     worldid, j = wp.tid()
-    ref_xpos_out[frame, worldid, j] = xpos_in[worldid, body_ids[j]]
+    ref_xpos_out[worldid, frame, j] = xpos_in[worldid, body_ids[j]]
+
+
+@wp.kernel
+def frame_errors(
+    # In:
+    frame_xpos_in: wp.array3d(dtype=wp.vec3),
+    ref_xpos_in: wp.array3d(dtype=wp.vec3),
+    frame_qpos_in: wp.array3d(dtype=float),
+    ref_qpos_in: wp.array3d(dtype=float),
+    # Out:
+    joint_error_out: wp.array3d(dtype=float),
+    relative_error_out: wp.array3d(dtype=float),
+    hinge_error_out: wp.array3d(dtype=float),
+):
+    """Per frame slot: the SMPL joints' position error (m), the same relative to the root joint,
+    and the hinge angle errors wrapped to [0, pi] (rad), as ``tracking.metrics.evaluate``."""
+    worldid, frame = wp.tid()
+    sim_root = frame_xpos_in[worldid, frame, 0]
+    ref_root = ref_xpos_in[worldid, frame, 0]
+    for j in range(frame_xpos_in.shape[2]):
+        sim = frame_xpos_in[worldid, frame, j]
+        ref = ref_xpos_in[worldid, frame, j]
+        joint_error_out[worldid, frame, j] = wp.length(sim - ref)
+        relative_error_out[worldid, frame, j] = wp.length((sim - sim_root) - (ref - ref_root))
+    for i in range(hinge_error_out.shape[2]):
+        d = frame_qpos_in[worldid, frame, 7 + i] - ref_qpos_in[worldid, frame, 7 + i]
+        hinge_error_out[worldid, frame, i] = wp.abs(d - TWO_PI * wp.round(d / TWO_PI))
