@@ -17,7 +17,7 @@ Why not one model per identity group: see ``docs/gpu.md`` (measured by
 ``benchmarks/tracking_gpu.py --groups``): a group of g identities needs g separate step
 launches of nworld / g worlds each, which leaves the GPU idle below ~4096 worlds per launch.
 
-Per batch the controls are uploaded once as a (nstep, nworld, ncontrol) device array; small
+Per batch the controls are uploaded once as a (nworld, nstep, ncontrol) device array; small
 kernels before and after each ``mujoco_warp.step`` read a device step counter, apply that
 step's controls and reduce the step's results into device arrays (never per-step host
 traffic). On CUDA the loop is captured in a CUDA graph (``wp.ScopedCapture``) of

@@ -95,6 +95,12 @@ class LossConfig:
         0.0, "λ_recon: auto-encoding loss of D(z_A, I_A) against M_A (rotation + root, as L_cycle; TEMOS's "
              "reconstruction; not in seed eq. 9, 0 = as published). Without it a model trained from scratch "
              "can sit at the data's mean pose: the cycle alone has that fixed point.")
+    content: float = _field(
+        0.0, "λ_content: mean geodesic angle between the joint rotations (root orientation included) of "
+             "M̂_A→B and M_A (ours, not in seed eq. 9; 0 = as published). The cycle only asks M̂_A→B to "
+             "encode M_A, not to look like it: fine-tuning the demo with λ_physics 10 decoded walks that stand "
+             "still (root path 0.02 m over 3 s) and still cycled back. Retargeting keeps the rotations near "
+             "the source's (the Simple baseline copies them); the physics terms move it off them.")
     zmp: str = _field(
         "standard",
         "ZMP formula: 'standard' (gravity (0,0,-9.81), DESIGN.md) or 'humos' (the published code's "
@@ -107,7 +113,7 @@ class LossConfig:
         "(rigid boxes over a scaled skeleton; tests and smoke runs, no anny needed).")
 
     def validate(self) -> None:
-        for name in ("cycle", "physics", "dyn", "kl", "latent", "recon"):
+        for name in ("cycle", "physics", "dyn", "kl", "latent", "recon", "content"):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ConfigError(f"loss.{name}: expected a finite weight >= 0, got {value}")

@@ -47,7 +47,7 @@ log = logging.getLogger(__name__)
 METRICS_FILE = "metrics.csv"
 CONFIG_FILE = "config.json"
 METRIC_FIELDS = (
-    "step", "epoch", "lr", "total", "cycle", "rot", "pos", "kl", "latent", "recon",
+    "step", "epoch", "lr", "total", "cycle", "rot", "pos", "kl", "latent", "recon", "content",
     "physics", "penetrate", "float", "slide", "dyn", "grad_norm", "samples_per_s", "elapsed_s",
 )
 """Columns of metrics.csv (loss terms as in seed eq. 1-9; blank when a term is off)."""

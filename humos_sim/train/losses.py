@@ -159,6 +159,9 @@ def total_loss(out: CycleOutput, target: Tensor, codec: FeatureCodec, cfg: LossC
             raise ValueError("loss.recon > 0 needs the model's reconstruction (forward(..., reconstruct=True))")
         terms["recon"] = cycle_loss(out.motion_rec.float(), target.float(), codec)["cycle"]
         total = total + cfg.recon * terms["recon"]
+    if cfg.content > 0:
+        terms["content"] = cycle_loss(out.motion_ab.float(), target.float(), codec)["rot"]
+        total = total + cfg.content * terms["content"]
     if cfg.needs_body:
         if bodies is None:
             raise ValueError("loss.physics/loss.dyn > 0 need target bodies (a pose_fn or a bank)")

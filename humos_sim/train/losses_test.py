@@ -128,6 +128,27 @@ def test_slide_fires_on_a_grounded_walk_and_is_per_frame():
     assert torch.isclose(terms["slide"], slide(joints, 20.0, contact_height=contact) / 20.0)
 
 
+def test_content_term_is_the_rotation_distance_of_the_retargeted_motion():
+    """loss.content compares M̂_A→B's joint rotations with M_A's (not the root position, which
+    differs between bodies): a shifted root costs nothing, a turned joint its angle."""
+    feats = _features(n=2)
+    zeros = torch.zeros(2, 8)
+    latent = LatentDistribution(zeros, zeros, zeros)
+    codec = feature_codec()
+    cfg = LossConfig(physics=0.0, dyn=0.0, content=2.0)
+    ident = torch.tensor([ADULT, ADULT])
+    shifted = feats.clone()
+    shifted[..., :3] += 0.3
+    _, terms = total_loss(CycleOutput(shifted, feats, latent, latent), feats, codec, cfg, 20.0, None, ident, None)
+    assert terms["content"].abs() < 1e-3
+    other = feats.clone()
+    other[..., 3:] += 0.2 * torch.randn(other[..., 3:].shape, generator=torch.Generator().manual_seed(0))
+    turned = cycle_loss(other, feats, codec)["rot"]
+    total, terms = total_loss(CycleOutput(other, feats, latent, latent), feats, codec, cfg, 20.0, None, ident, None)
+    assert turned > 0.05 and torch.isclose(terms["content"], turned)
+    assert torch.isclose(total, terms["cycle"] + 1e-5 * terms["kl"] + 1e-2 * terms["latent"] + 2.0 * turned)
+
+
 def test_reconstruction_term_is_the_cycle_loss_of_the_auto_encoding():
     feats = _features(n=2)
     zeros = torch.zeros(2, 8)
