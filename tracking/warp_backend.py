@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -57,6 +58,10 @@ _MAX_BUFFER_DOUBLINGS = 3
 # reuses from chunk to chunk instead of faulting in fresh pages (ours, measured: 2.8 s per GiB of
 # fresh pages on the 2-core CI machine, against 0.15 s to rewrite them).
 _EVALUATE_CHUNK = 128
+# Host threads filling a batch's controls (ours): at most this many, each with at least
+# _FILL_VALUES_PER_THREAD floats (~16 MB; smaller batches fill on the calling thread).
+_FILL_THREADS = 8
+_FILL_VALUES_PER_THREAD = 1 << 22
 # Engine arrays with a host buffer: the inputs ``_batch_inputs`` fills (qfrc only for jobs with
 # applied forces, the slots and reference only in reduced mode), the outputs read back.
 _REDUCED_INPUTS = ("cum_slot", "frame_slot", "ref_qpos")
@@ -734,10 +739,22 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
     qfrc = None
     if getattr(jobs[idx[0]], "qfrc_applied", None) is not None:
         qfrc = engine.staging("qfrc")
-    for w, i in enumerate(padded):
-        _fill_rows(control[w], jobs[i].control)
-        if qfrc is not None:
-            _fill_rows(qfrc[w], jobs[i].qfrc_applied)
+
+    def fill(worlds: range) -> None:
+        for w in worlds:
+            _fill_rows(control[w], jobs[padded[w]].control)
+            if qfrc is not None:
+                _fill_rows(qfrc[w], jobs[padded[w]].qfrc_applied)
+
+    # numpy's casting copies release the GIL: large batches fill on several host threads
+    threads = min(_FILL_THREADS, os.cpu_count() or 1, max(1, control.size // _FILL_VALUES_PER_THREAD))
+    if threads > 1:
+        from concurrent.futures import ThreadPoolExecutor  # noqa: PLC0415
+
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(fill, [range(k, nworld, threads) for k in range(threads)]))
+    else:
+        fill(range(nworld))
     state0 = np.stack([jobs[i].state0 for i in padded])
     nsteps = np.array([jobs[i].nstep for i in padded], dtype=np.int32)
     nsteps[len(idx):] = 0  # padding worlds record nothing
