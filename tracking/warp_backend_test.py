@@ -182,6 +182,17 @@ def test_engine_reused_across_calls(runs):
     assert backend._engine_cache is None
 
 
+def test_threaded_control_fill_gives_same_outcome(runs, monkeypatch):
+    """Controls filled on several host threads (forced here; large batches only by default)
+    simulate exactly as the serial fill of the fixture's run."""
+    monkeypatch.setattr(wb, "_FILL_VALUES_PER_THREAD", 1)
+    monkeypatch.setattr(wb, "_FILL_THREADS", 3)
+    config = runs["config"]
+    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
+    for a, b in zip(backend.run_reduced(runs["jobs"], runs["plans"]), runs["reduced"]):
+        assert np.array_equal(a.frame_qpos, b.frame_qpos) and np.array_equal(a.step_scalars, b.step_scalars)
+
+
 def test_options_validate():
     with pytest.raises(InputError, match="max_worlds"):
         wb.WarpOptions(max_worlds=0).validate()
