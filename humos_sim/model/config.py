@@ -334,6 +334,9 @@ def _demo_small() -> HumosConfig:
     # pose's, for 3 500 steps at lr 1e-4); the auto-encoding term and lr 3e-4 leave it within
     # 100 steps (cycle 0.60 at steps 80-120, cycle + recon only). Not seed eq. 9.
     cfg.loss.recon = 1.0
+    # Keeps M̂_A→B moving like M_A (loss.content): without it, 1 100 more CPU steps shrank the
+    # retargeted walk's root path from 0.58 to 0.34 m (source 1.22 m); with it, 1.07 m.
+    cfg.loss.content = 1.0
     cfg.train.lr = 3e-4
     cfg.train.warmup_steps = 100
     cfg.train.steps = 20_000
