@@ -1,0 +1,80 @@
+"""Host side of the GPU tracking path, per world, on any machine (no GPU needed).
+
+The full path of ``tracking.warp_backend.track_prepared`` is the device loop plus host work
+per world: filling the batch's inputs (``_batch_inputs``: controls, sum and frame slots,
+reference frames) and turning the device-reduced outcome into ``TrackResult``s
+(``evaluate_reduced_batch``). This times both for ``--worlds`` repeated pairs of ``--duration``
+s: the inputs into a real engine's host buffers (warp's CPU device), the evaluation on the
+outcome of a 2-world run on the CPU device tiled to ``--worlds`` (so nothing is simulated at
+that size). Each part is run ``--repeats`` times; the last (warm allocator) is printed.
+
+    python benchmarks/tracking_host.py                       # 1024 worlds, 2 s pairs
+    python benchmarks/tracking_host.py --duration 10 --worlds 512
+
+Needs the bodies of ``--identities`` in $HUMOS_SIM_CACHE_DIR (or anny to build them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+
+import numpy as np
+
+from tracking_gpu import prepare, repeat
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--worlds", type=int, default=1024, help="worlds (pairs) in the batch")
+    parser.add_argument("--duration", type=float, default=2.0, help="seconds per pair")
+    parser.add_argument("--unique", type=int, default=16, help="distinct pairs prepared, repeated to --worlds")
+    parser.add_argument("--identities", default="adult-male,adult-female", help="comma-separated identities")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+
+    from tracking import warp_backend as wb  # noqa: PLC0415
+    from tracking.controller import TrackConfig  # noqa: PLC0415
+    from tracking.rollout import Tracker  # noqa: PLC0415
+
+    config = TrackConfig()
+    tracker = Tracker(config, backend="mujoco")
+    prepared, prep = prepare(tracker, args.duration, args.unique, [s for s in args.identities.split(",") if s])
+    items = repeat(prepared, args.worlds)
+    jobs = [p.job for p in items]
+    start = time.perf_counter()
+    plans = [wb.frame_plan(p, config) for p in items]
+    plan_s = (time.perf_counter() - start) / args.worlds
+    models = list({id(j.model): j.model for j in jobs}.values())
+    nframe = max(len(p.unique_steps) for p in plans)
+    nslot = 2 * max(len(p.frame_steps) for p in plans)
+    engine = wb._Engine(jobs[0].model, wb._identity_fields(models), args.worlds, jobs[0].nstep, nframe, nslot,
+                        jobs[0].control.shape[1], 0, "reduced", "cpu", wb.WarpOptions(device="cpu"),
+                        plans[0].layout, config.max_speed)
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        wb._batch_inputs(jobs, plans, list(range(args.worlds)), engine)
+        inputs_s = (time.perf_counter() - start) / args.worlds
+
+    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
+    (_, small), = backend.iter_reduced(jobs[:2], plans[:2])
+    tiles = -(-args.worlds // 2)
+    reduced = wb.Reduced(**{f.name: getattr(small, f.name) if f.name == "max_speed"
+                            else np.concatenate([getattr(small, f.name)] * tiles)[:args.worlds]
+                            for f in dataclasses.fields(small)})
+    config_dict = config.to_dict()
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        results = wb.evaluate_reduced_batch(items, reduced, config, config_dict=config_dict)
+        evaluate_s = (time.perf_counter() - start) / args.worlds
+        del results
+    print(f"{args.worlds} worlds, {args.duration:g} s pairs ({jobs[0].nstep} steps): host preparation "
+          f"{prep * 1e3:.1f} ms, frame plan {plan_s * 1e3:.3f} ms, inputs {inputs_s * 1e3:.3f} ms, "
+          f"evaluation {evaluate_s * 1e3:.3f} ms per world", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
