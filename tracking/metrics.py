@@ -153,6 +153,7 @@ def _first_fall(frame_error: np.ndarray, frame_steps: np.ndarray, touches: np.nd
     return step, reason
 
 
+# Failure reasons, one wording for both backends (``tracking.warp_backend`` evaluates batches).
 def error_fall_reason(time: float, error: float, threshold: float) -> str:
     return f"fell at t={time:.3f} s: mean joint position error {error:.3f} m > {threshold:g} m"
 
