@@ -335,7 +335,8 @@ def _demo_small() -> HumosConfig:
     # 100 steps (cycle 0.60 at steps 80-120, cycle + recon only). Not seed eq. 9.
     cfg.loss.recon = 1.0
     # Keeps M̂_A→B moving like M_A (loss.content): without it, 1 100 more CPU steps shrank the
-    # retargeted walk's root path from 0.58 to 0.34 m (source 1.22 m); with it, 1.07 m.
+    # retargeted walk's root path from 0.58 to 0.34 m (source 1.22 m); with it, 1.07 m (1.13 m
+    # after 2 460 steps: the shipped asset, step 4 218).
     cfg.loss.content = 1.0
     cfg.train.lr = 3e-4
     cfg.train.warmup_steps = 100
