@@ -61,7 +61,7 @@ def test_forward_kinematics_matches_body_on_walk(adult_male_body):
     data = mujoco.MjData(model)
     ids = smpl_body_ids(model)
     qpos = rotations_to_qpos(motion.root_translation, motion.rotations)
-    joints = body.pose(torch.as_tensor(motion.root_translation), torch.as_tensor(motion.rotations)).joints.numpy()
+    joints = body.pose(torch.tensor(motion.root_translation), torch.tensor(motion.rotations)).joints.numpy()
     err = 0.0
     for t in range(0, motion.num_frames, 3):
         data.qpos[:] = qpos[t]
