@@ -139,17 +139,27 @@ def joint_torques(layout, control: np.ndarray, qpos: np.ndarray, qvel: np.ndarra
 def _first_fall(frame_error: np.ndarray, frame_steps: np.ndarray, touches: np.ndarray, layout,
                 config: TrackConfig, limit: int, dt: float) -> tuple[int | None, str]:
     """(failure step, reason) of the first fall before step ``limit``; (None, "") if none."""
+    touched = np.flatnonzero(touches[:limit].any(axis=1))
+    touch = int(touched[0]) if touched.size else None
+    bodies = [] if touch is None else [layout.touch_bodies[k] for k in np.flatnonzero(touches[touch])]
+    return first_fall(frame_error.mean(axis=1), frame_steps, touch, bodies, config.fall_error_m, limit, dt)
+
+
+def first_fall(mean_error: np.ndarray, frame_steps: np.ndarray, touch_step: int | None, touch_bodies: list[str],
+               threshold: float, limit: int, dt: float) -> tuple[int | None, str]:
+    """(failure step, reason) of the first fall before step ``limit`` (both backends): the first
+    frame whose mean joint error ``mean_error (F,)`` exceeds ``threshold``, or the first floor
+    contact of a non-foot body (at ``touch_step``, of ``touch_bodies``), whichever is earlier;
+    (None, "") if neither."""
     step, reason = None, ""
-    mean_error = frame_error.mean(axis=1)
-    bad = np.flatnonzero((mean_error > config.fall_error_m) & (frame_steps < limit))
+    bad = np.flatnonzero((mean_error > threshold) & (frame_steps < limit))
     if bad.size:
         f = int(bad[0])
         step = int(frame_steps[f])
-        reason = error_fall_reason(step * dt, float(mean_error[f]), config.fall_error_m)
-    touched = np.flatnonzero(touches[:limit].any(axis=1))
-    if touched.size and (step is None or touched[0] < step):
-        step = int(touched[0])
-        reason = touch_fall_reason(step * dt, [layout.touch_bodies[k] for k in np.flatnonzero(touches[step])])
+        reason = error_fall_reason(step * dt, float(mean_error[f]), threshold)
+    if touch_step is not None and touch_step < limit and (step is None or touch_step < step):
+        step = touch_step
+        reason = touch_fall_reason(step * dt, touch_bodies)
     return step, reason
 
 

@@ -825,23 +825,16 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
     steps = np.stack([r.frame_steps for r in refs])
     joint_error, rel_error = reduced.joint_error, reduced.relative_error
 
-    # failure (tracking.metrics.evaluate): the first fall (_first_fall) or divergence
+    # failure (tracking.metrics.evaluate): the first fall or divergence
     div = reduced.diverged_step
-    limit = np.where(div >= 0, div, nstep)
     mean_error = np.nan_to_num(joint_error, nan=np.inf).mean(axis=2)
-    bad = (mean_error > config.fall_error_m) & (steps < limit[:, None])
-    first_bad = np.where(bad.any(axis=1), bad.argmax(axis=1), -1)
     fail: list = [None] * n
     reasons = [""] * n
     for k, p in enumerate(prepared):
-        f, touch, step = int(first_bad[k]), int(reduced.first_touch_step[k]), None
-        if f >= 0:
-            step = int(steps[k, f])
-            reasons[k] = tm.error_fall_reason(step * dt, float(mean_error[k, f]), config.fall_error_m)
-        if 0 <= touch < limit[k] and (step is None or touch < step):
-            step, mask = touch, int(reduced.first_touch_mask[k])
-            bodies = [name for j, name in enumerate(p.layout.touch_bodies) if (mask >> j) & 1]
-            reasons[k] = tm.touch_fall_reason(step * dt, bodies)
+        touch, mask = int(reduced.first_touch_step[k]), int(reduced.first_touch_mask[k])
+        bodies = [name for j, name in enumerate(p.layout.touch_bodies) if (mask >> j) & 1]
+        step, reasons[k] = tm.first_fall(mean_error[k], steps[k], touch if touch >= 0 else None, bodies,
+                                         config.fall_error_m, int(div[k]) if div[k] >= 0 else nstep, dt)
         if div[k] >= 0 and (step is None or div[k] <= step):
             step = int(div[k])
             reasons[k] = tm.divergence_reason(step * dt, reduced.divergence_reason(k))

@@ -12,7 +12,8 @@ but reads the vertex tensor once in the forward pass (one Triton kernel: min z w
 index, W = sum w, sum w x, sum w y per frame) and once in the backward pass (one kernel
 that writes the vertex gradient once), instead of the several passes and ``[..., T, V]``
 intermediates of eager torch or inductor. The support mask and the division by W are
-the reference torch functions (``support_mask``, ``divide_supported``) applied to the per-frame results (``[..., T]``-sized).
+the reference torch functions (``support_mask``, ``divide_supported``) applied to the
+per-frame results (``[..., T]``-sized).
 
 Differences from the torch code (both measure-zero for real meshes):
 

@@ -1,7 +1,7 @@
 """Fused Triton lowest height / CoP (physics/fused.py) against the torch code.
 
-The parity checks (eager, and torch.compile through the fused operators) run on CUDA in this process and, on CPU, through Triton's interpreter
-in a subprocess: ``TRITON_INTERPRET=1`` must be set before the kernels are decorated
+The parity checks (eager, and torch.compile through the fused operators) run on CUDA in
+this process and, on CPU, through Triton's interpreter in a subprocess: ``TRITON_INTERPRET=1`` must be set before the kernels are decorated
 (``triton.jit`` reads it then), which a pytest process that may already hold compiled
 kernels cannot redo. Without triton installed (CI) they are skipped.
 
