@@ -1,9 +1,9 @@
 """Fused Triton lowest height / CoP (physics/fused.py) against the torch code.
 
 The parity checks (eager, and torch.compile through the fused operators) run on CUDA in
-this process and, on CPU, through Triton's interpreter in a subprocess: ``TRITON_INTERPRET=1`` must be set before the kernels are decorated
-(``triton.jit`` reads it then), which a pytest process that may already hold compiled
-kernels cannot redo. Without triton installed (CI) they are skipped.
+this process and, on CPU, through Triton's interpreter in a subprocess: ``TRITON_INTERPRET=1``
+must be set before the kernels are decorated (``triton.jit`` reads it then), which a pytest
+process that may already hold compiled kernels cannot redo. Without triton installed (CI) they are skipped.
 
 Tolerances (float32): lowest height and support mask exact (the same min, the same torch
 support test); CoP atol 1e-6 m + rtol 1e-5 (sums of up to 1 500 weights in another order);
