@@ -22,9 +22,9 @@ In one run, on one warp device (issue 9):
 
 Pairs are (motion window, identity): windows of DeepMimic's looping walk/run clips, each
 starting at another frame, so pairs differ; ``--unique`` distinct pairs are prepared on the host
-(reference, controls, initial state: ``tracking.rollout.Tracker.prepare``, timed per pair) and
-repeated to the requested counts. Host preparation is reported per pair, apart from the device
-path, since it runs on the CPU and parallelises over processes.
+(reference, controls, initial state: ``tracking.rollout.Tracker.prepare_many``, on one process per
+core in the pairs section) and repeated to the requested counts. Host preparation is reported per
+pair, apart from the device path: on one core and on all of them.
 
     python benchmarks/tracking_gpu.py                      # 1024/4096/8192 worlds, 10 000 pairs of 10 s
     python benchmarks/tracking_gpu.py --quick              # < 2 min: small sizes, 256 pairs of 2 s
@@ -69,14 +69,15 @@ def motion_windows(duration: float, count: int) -> list:
     return out
 
 
-def prepare(tracker, duration: float, unique: int, identities: list[str]) -> tuple[list, float]:
-    """``unique`` prepared pairs of ``duration`` s and the mean host seconds per pair."""
-    windows = motion_windows(duration, max(1, unique // len(identities)))
+def prepare(tracker, duration: float, unique: int, identities: list[str], workers: int = 1) -> tuple[list, float]:
+    """``unique`` prepared pairs of ``duration`` s and the mean host wall seconds per pair, on
+    ``workers`` processes (``Tracker.prepare_many``; their start included)."""
+    windows = motion_windows(duration, max(1, -(-unique // len(identities))))
     items = [(w, identity) for w in windows for identity in identities][:unique]
     for identity in identities:
         tracker.model_for(identity)
     start = time.perf_counter()
-    prepared = [tracker.prepare(m, i) for m, i in items]
+    prepared = tracker.prepare_many(items, workers)
     return prepared, (time.perf_counter() - start) / len(prepared)
 
 
@@ -318,10 +319,12 @@ def main() -> int:
                                             f"worlds {grouped:11.0f} steps/s ({one / grouped:.2f}x for batching)")
 
     def pairs_section() -> None:
-        pair_prepared, prep_pair = prepare(tracker, args.duration, args.unique, identities)
-        _line("host preparation", f"{prep_pair * 1e3:.0f} ms per {args.duration:g} s pair: {args.pairs} distinct "
-                                  f"pairs add {args.pairs * prep_pair:.0f} s on one core "
-                                  f"({args.pairs * prep_pair / threads:.0f} s over {threads} processes)")
+        _, prep_one = prepare(tracker, args.duration, min(args.unique, 8), identities)
+        pair_prepared, prep_pair = prepare(tracker, args.duration, args.unique, identities, workers=threads)
+        _line("host preparation", f"{prep_one * 1e3:.0f} ms per {args.duration:g} s pair on one core, "
+                                  f"{prep_pair * 1e3:.1f} ms on {min(threads, args.unique)} processes "
+                                  f"({args.unique} pairs, start included): {args.pairs} distinct pairs "
+                                  f"add {args.pairs * prep_pair:.0f} s")
         fractions = sorted({float(f) for f in args.fractions.split(",") if f})
         previous = None
         for fraction in fractions:

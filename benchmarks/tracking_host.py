@@ -10,6 +10,7 @@ that size). Each part is run ``--repeats`` times; the last (warm allocator) is p
 
     python benchmarks/tracking_host.py                       # 1024 worlds, 2 s pairs
     python benchmarks/tracking_host.py --duration 10 --worlds 512
+    python benchmarks/tracking_host.py --duration 10 --worlds 64 --prepare-pairs 256   # + parallel preparation
 
 Needs the bodies of ``--identities`` in $HUMOS_SIM_CACHE_DIR (or anny to build them).
 """
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 
@@ -33,6 +35,9 @@ def main() -> int:
     parser.add_argument("--unique", type=int, default=16, help="distinct pairs prepared, repeated to --worlds")
     parser.add_argument("--identities", default="adult-male,adult-female", help="comma-separated identities")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--prepare-pairs", type=int, default=0,
+                        help="also time preparing this many distinct pairs on --workers processes")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="preparation processes")
     args = parser.parse_args()
 
     from tracking import warp_backend as wb  # noqa: PLC0415
@@ -73,6 +78,13 @@ def main() -> int:
     print(f"{args.worlds} worlds, {args.duration:g} s pairs ({jobs[0].nstep} steps): host preparation "
           f"{prep * 1e3:.1f} ms, frame plan {plan_s * 1e3:.3f} ms, inputs {inputs_s * 1e3:.3f} ms, "
           f"evaluation {evaluate_s * 1e3:.3f} ms per world", flush=True)
+    if args.prepare_pairs:
+        identities = [s for s in args.identities.split(",") if s]
+        _, serial = prepare(tracker, args.duration, args.prepare_pairs, identities)
+        _, parallel = prepare(tracker, args.duration, args.prepare_pairs, identities, workers=args.workers)
+        print(f"preparing {args.prepare_pairs} distinct {args.duration:g} s pairs: {serial * 1e3:.1f} ms per pair "
+              f"on one process, {parallel * 1e3:.1f} ms on {args.workers} (start included): "
+              f"{serial / parallel:.2f}x", flush=True)
     return 0
 
 

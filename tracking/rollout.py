@@ -13,8 +13,11 @@ exists, else ``mujoco``.
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
 import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
@@ -27,13 +30,21 @@ from tracking.controller import (
     feedforward_torques,
     initial_state,
 )
-from tracking.reference import build_reference
+from tracking.reference import Reference, build_reference, frames_to_steps
 
 BACKEND_CHOICES = ("auto", "mujoco", "warp")
 MAX_PAD_RATIO = 1.25  # rollouts of one call share nstep: pad at most 25 % (our choice)
 MAX_CALL_BYTES = 256 * 2**20  # state + sensor output of one rollout call (bounds memory; our choice)
 BATCH_THREADS = 2  # items per rollout thread in one batch: enough to balance the threads, few
 # enough to bound the memory of prepared references and trajectories (our choice)
+# Share of the machine's memory one GPU batch's prepared items may hold (their step-rate reference
+# qpos/qvel and controls, ~8.5 MB per 10 s pair): 32 GiB, ~3 800 such pairs, on the 128 GiB GPU
+# machines (our choice; the device splits a batch further by its own memory, warp_backend.plan_worlds).
+PREPARED_MEMORY_FRACTION = 0.25
+# Fewest items per preparation worker process (our choice): a worker's start (imports ~1.7 s, one
+# humanoid per identity ~0.1 s) costs ~50 preparations of a 10 s pair (~40 ms), measured on the
+# CI machine (benchmarks/tracking_host.py), so fewer items are prepared serially.
+PREPARE_ITEMS_PER_WORKER = 64
 
 
 # ---- model: backends ----------------------------------------------------------------------------
@@ -191,11 +202,16 @@ class Prepared:
 def _prepare(motion, body, model, layout, config: TrackConfig) -> Prepared:
     ref = build_reference(motion, body, config.timestep)
     ff = feedforward_torques(model, layout, ref, config) if config.feedforward else None
+    return _assemble(motion.name, body, model, layout, ref, ff, config)
+
+
+def _assemble(name: str, body, model, layout, ref, ff: np.ndarray | None, config: TrackConfig) -> Prepared:
+    """The item of a reference and its feed-forward torques (None without): controls, state0."""
     control = control_sequence(layout, ref, config, ff)
     state0 = initial_state(model, ref)
     finite = np.isfinite(control).all() and np.isfinite(state0).all()  # NaN guard before stepping
     job = Job(model, state0, control, control_spec(config)) if finite else None
-    return Prepared(motion.name, body.identity, model, layout, ref, job)
+    return Prepared(name, body.identity, model, layout, ref, job)
 
 
 class Tracker:
@@ -226,6 +242,31 @@ class Tracker:
         body, model, layout = self.model_for(identity)
         return _prepare(load_motion(motion), body, model, layout, self.config)
 
+    def prepare_many(self, items: Sequence[tuple], workers: int | None = None) -> list[Prepared]:
+        """``prepare`` of every (motion, identity) pair, in order, on ``workers`` processes
+        (``preparation_workers``: by default one per core once there are enough items). Each
+        worker builds its own humanoids; the items come back attached to this tracker's, so they
+        equal serial preparation's."""
+        workers = preparation_workers(workers, len(items))
+        if workers == 1:
+            return [self.prepare(motion, identity) for motion, identity in items]
+        context = multiprocessing.get_context("spawn")  # no fork of a process holding threads or CUDA
+        chunk = max(1, len(items) // (4 * workers))  # a few chunks per worker balance uneven lengths
+        out = []
+        try:
+            with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
+                                     initargs=(self.config,)) as pool:
+                for (_, identity), (name, fields, ff) in zip(items, pool.map(_prepare_in_worker, items,
+                                                                                chunksize=chunk)):
+                    ref = Reference(**fields, qvel=frames_to_steps(fields["frame_qvel"], fields["frame_steps"],
+                                                                    len(fields["qpos"]) - 1))
+                    out.append(_assemble(name, *self.model_for(identity), ref, ff, self.config))
+        except BrokenProcessPool as error:
+            raise RuntimeError(f"preparing {len(items)} items on {workers} worker processes failed: a worker "
+                               "died (out of memory, or a __main__ that spawned processes cannot import, such "
+                               "as a script read from stdin); prepare with workers=1") from error
+        return out
+
     def run(self, prepared: Sequence[Prepared], progress: Callable[[int], None] | None = None) -> list:
         """Simulate prepared items; one ``TrackResult`` per item, in order."""
         from tracking.metrics import evaluate, failed_result  # noqa: PLC0415
@@ -249,8 +290,10 @@ class Tracker:
         return results
 
     def batches(self, items: Sequence[tuple]) -> list[list[int]]:
-        """Item indices grouped into simulation batches (similar length, same model sizes, at most
-        ``BATCH_THREADS`` items per thread), in the order ``track`` runs them."""
+        """Item indices grouped into simulation batches (similar length, same model sizes; on the
+        CPU at most ``BATCH_THREADS`` items per thread, on the GPU as many as
+        ``PREPARED_MEMORY_FRACTION`` of the host memory holds prepared), in the order ``track``
+        runs them."""
         from humos_sim.data import load_motion  # noqa: PLC0415
 
         spec = control_spec(self.config)
@@ -258,24 +301,75 @@ class Tracker:
         for motion, identity in items:
             _, model, _ = self.model_for(identity)
             nstep = int(round(load_motion(motion).duration / self.config.timestep))
-            row = 8 * (mujoco_state_size(model) + model.nsensordata)
-            sizes.append((model_signature(model, spec), nstep, row))
-        return plan_calls(sizes, max_items=BATCH_THREADS * max(getattr(self.backend, "nthread", 1), 1))
+            sizes.append((model_signature(model, spec), nstep, self._bytes_per_step(model, spec)))
+        if self.backend_name == "warp":  # one batch as large as the host memory for prepared items allows
+            return plan_calls(sizes, max_bytes=int(PREPARED_MEMORY_FRACTION * physical_memory()))
+        return plan_calls(sizes, max_items=BATCH_THREADS * max(self.backend.nthread, 1))
+
+    def _bytes_per_step(self, model, spec: int) -> int:
+        """Host bytes one item holds per physics step while its batch runs: the rollout's state and
+        sensor output (CPU), or the prepared step-rate reference and controls (GPU, which reduces
+        on the device)."""
+        import mujoco  # noqa: PLC0415
+
+        if self.backend_name == "warp":
+            return 8 * (model.nq + model.nv + mujoco.mj_stateSize(model, spec))
+        return 8 * (mujoco_state_size(model) + model.nsensordata)
 
     def track(self, items: Sequence[tuple], progress: Callable[[int], None] | None = None) -> list:
-        """Prepare and simulate every (motion, identity) pair, batch by batch (``batches``), so
-        only one batch's references and trajectories are held at a time. (Preparing the next
-        batch on a worker thread while one simulates was measured no faster on 2 cores: the
-        rollout threads keep the cores busy and the preparation holds the GIL.)"""
+        """Prepare (``prepare_many``) and simulate every (motion, identity) pair, batch by batch
+        (``batches``), so only one batch's references and trajectories are held at a time.
+        (Preparing the next batch on a worker thread while one simulates was measured no faster
+        on 2 cores: the rollout threads keep the cores busy and the preparation holds the GIL.)"""
         from humos_sim.data import load_motion  # noqa: PLC0415
 
         items = [(load_motion(m), i) for m, i in items]
         results: list = [None] * len(items)
         for batch in self.batches(items):
-            prepared = [self.prepare(*items[i]) for i in batch]
+            prepared = self.prepare_many([items[i] for i in batch])
             for i, result in zip(batch, self.run(prepared, progress)):
                 results[i] = result
         return results
+
+
+def preparation_workers(workers: int | None, nitems: int) -> int:
+    """Processes ``Tracker.prepare_many`` uses for ``nitems`` items: ``workers`` (at most one per
+    item), or by default one per core with at least ``PREPARE_ITEMS_PER_WORKER`` items each."""
+    if workers is not None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise InputError(f"option 'workers': expected an integer >= 1, got {workers!r}")
+        return max(1, min(workers, nitems))
+    return max(1, min(os.cpu_count() or 1, nitems // PREPARE_ITEMS_PER_WORKER))
+
+
+_WORKER_TRACKER: "Tracker | None" = None
+"""A preparation worker process's tracker (``_start_worker``)."""
+
+
+def _start_worker(config: TrackConfig) -> None:
+    global _WORKER_TRACKER  # noqa: PLW0603  (one per worker process, set by the pool's initializer)
+    _WORKER_TRACKER = Tracker(config, backend="mujoco")
+
+
+def _prepare_in_worker(item: tuple) -> tuple:
+    """(motion name, reference fields but the step-rate qvel, feed-forward torques or None) of
+    one item, in a worker process: the costly part of ``Tracker.prepare`` (reference
+    interpolation and grounding, inverse dynamics). The rest (qvel, the interpolated frame
+    velocities; controls; initial state) is cheaper to redo than to send back."""
+    from humos_sim.data import load_motion  # noqa: PLC0415
+
+    config = _WORKER_TRACKER.config
+    body, model, layout = _WORKER_TRACKER.model_for(item[1])
+    motion = load_motion(item[0])
+    ref = build_reference(motion, body, config.timestep)
+    ff = feedforward_torques(model, layout, ref, config) if config.feedforward else None
+    fields = {f.name: getattr(ref, f.name) for f in dataclasses.fields(ref) if f.name != "qvel"}
+    return motion.name, fields, ff
+
+
+def physical_memory() -> int:
+    """Bytes of memory of this machine."""
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
 def mujoco_state_size(model) -> int:

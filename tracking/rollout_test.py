@@ -9,7 +9,7 @@ import pytest
 from humos_sim.data import Motion, load_motion
 from humos_sim.errors import InputError
 from tracking.controller import TrackConfig
-from tracking.rollout import Tracker, plan_calls, resolve_backend
+from tracking.rollout import PREPARE_ITEMS_PER_WORKER, Tracker, plan_calls, preparation_workers, resolve_backend
 from tracking.reference import hold_pose
 
 IDENTITY = "adult-male"
@@ -122,3 +122,37 @@ def test_plan_calls_and_backend():
     assert resolve_backend("auto") == ("warp" if torch.cuda.is_available() else "mujoco")
     with pytest.raises(InputError, match="backend"):
         resolve_backend("gpu")
+
+
+def test_parallel_preparation_equals_serial(walk, rest):
+    """Items prepared on two worker processes equal serial preparation, bit for bit, and come back
+    on this tracker's humanoids."""
+    items = [(walk, IDENTITY), (hold_pose(rest, 1.0), "short-female"), (_teleporting(walk), IDENTITY)]
+    tracker = Tracker(TrackConfig(assist=True, feedforward=True))
+    serial = [tracker.prepare(*item) for item in items]
+    parallel = tracker.prepare_many(items, workers=2)
+    for a, b in zip(serial, parallel):
+        assert a.motion_name == b.motion_name and a.identity == b.identity
+        assert b.model is a.model and b.layout is a.layout
+        for f in dataclasses.fields(a.reference):
+            x, y = getattr(a.reference, f.name), getattr(b.reference, f.name)
+            assert np.array_equal(x, y), f.name
+    for a, b in zip(serial, parallel):
+        assert np.array_equal(a.job.control, b.job.control) and np.array_equal(a.job.state0, b.job.state0)
+        assert b.job.model is a.model and b.job.control_spec == a.job.control_spec
+
+
+def test_preparation_workers():
+    assert preparation_workers(None, PREPARE_ITEMS_PER_WORKER - 1) == 1
+    assert preparation_workers(4, 2) == 2
+    with pytest.raises(InputError, match="workers"):
+        preparation_workers(0, 10)
+
+
+def test_warp_batches_hold_many_items(walk):
+    """The GPU backend gets the items as one batch (the device splits by its memory), not the CPU
+    backend's few items per thread."""
+    pytest.importorskip("mujoco_warp")
+    items = [(walk, IDENTITY)] * 12
+    assert [len(b) for b in Tracker(TrackConfig(), backend="warp").batches(items)] == [12]
+    assert max(len(b) for b in Tracker(TrackConfig(nthread=1), backend="mujoco").batches(items)) == 2

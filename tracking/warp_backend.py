@@ -880,13 +880,13 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
     return out
 
 
-def prepare_items(items: Sequence[tuple], config) -> list:
-    """``tracking.rollout.Prepared`` of every (motion, identity) pair (``Tracker.prepare``: one
-    body and one compiled humanoid per identity)."""
+def prepare_items(items: Sequence[tuple], config, workers: int | None = None) -> list:
+    """``tracking.rollout.Prepared`` of every (motion, identity) pair (``Tracker.prepare_many``:
+    one body and one compiled humanoid per identity, ``workers`` processes)."""
     from tracking.rollout import Tracker  # noqa: PLC0415
 
     tracker = Tracker(config, backend="mujoco")  # its preparation only; nothing runs on its backend
-    return [tracker.prepare(motion, identity) for motion, identity in items]
+    return tracker.prepare_many(items, workers)
 
 
 def track(items: Sequence[tuple], config=None, *, options: WarpOptions | None = None,
