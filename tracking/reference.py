@@ -402,7 +402,19 @@ def build_reference(motion: Motion, body, dt: float, ground: bool = True) -> Ref
     frame_qvel = qpos_velocity(frame_qpos, h)
     frame_qacc = np.gradient(frame_qvel, h, axis=0)
     frame_steps = np.minimum(np.round(motion.times / dt).astype(np.int64), nstep)
-    return Reference(name=motion.name, dt=float(dt), fps=motion.fps, qpos=qpos,
-                     qvel=frames_to_steps(frame_qvel, frame_steps, nstep), frame_steps=frame_steps,
-                     frame_qpos=frame_qpos, frame_qvel=frame_qvel, frame_qacc=frame_qacc,
-                     ground_offset=offset)
+    return reference_from(dict(name=motion.name, dt=float(dt), fps=motion.fps, qpos=qpos, frame_steps=frame_steps,
+                               frame_qpos=frame_qpos, frame_qvel=frame_qvel, frame_qacc=frame_qacc,
+                               ground_offset=offset))
+
+
+def reference_from(fields: dict) -> Reference:
+    """The Reference of all its fields but ``qvel``, the frame velocities interpolated to every
+    step (``without_step_velocity`` inverts it: half the bytes, to send a reference between
+    processes)."""
+    nstep = len(fields["qpos"]) - 1
+    return Reference(**fields, qvel=frames_to_steps(fields["frame_qvel"], fields["frame_steps"], nstep))
+
+
+def without_step_velocity(ref: Reference) -> dict:
+    """``reference_from``'s fields of a reference."""
+    return {f.name: getattr(ref, f.name) for f in dataclasses.fields(ref) if f.name != "qvel"}

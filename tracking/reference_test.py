@@ -19,7 +19,9 @@ from tracking.reference import (
     lowest_vertex_height,
     lowest_vertex_heights,
     qpos_velocity,
+    reference_from,
     repeat_cycles,
+    without_step_velocity,
 )
 
 DT = 0.002
@@ -95,6 +97,8 @@ def test_reference_grounded_and_starts_on_first_frame(adult_male_body, walk):
     assert abs(lowest_vertex_heights(adult_male_body, grounded, walk.rotations).min()) < 1e-9
     assert np.abs(ref.qvel[0] - ref.frame_qvel[0]).max() == 0
     assert np.isfinite(ref.frame_qacc).all()
+    fields = without_step_velocity(ref)
+    assert "qvel" not in fields and np.array_equal(reference_from(fields).qvel, ref.qvel)
     with pytest.raises(InputError, match="dt"):
         build_reference(walk, adult_male_body, 0.1)
 

@@ -30,7 +30,7 @@ from tracking.controller import (
     feedforward_torques,
     initial_state,
 )
-from tracking.reference import Reference, build_reference, frames_to_steps
+from tracking.reference import build_reference, reference_from, without_step_velocity
 
 BACKEND_CHOICES = ("auto", "mujoco", "warp")
 MAX_PAD_RATIO = 1.25  # rollouts of one call share nstep: pad at most 25 % (our choice)
@@ -258,9 +258,8 @@ class Tracker:
                                      initargs=(self.config,)) as pool:
                 for (_, identity), (name, fields, ff) in zip(items, pool.map(_prepare_in_worker, items,
                                                                                 chunksize=chunk)):
-                    ref = Reference(**fields, qvel=frames_to_steps(fields["frame_qvel"], fields["frame_steps"],
-                                                                    len(fields["qpos"]) - 1))
-                    out.append(_assemble(name, *self.model_for(identity), ref, ff, self.config))
+                    out.append(_assemble(name, *self.model_for(identity), reference_from(fields), ff,
+                                         self.config))
         except BrokenProcessPool as error:
             raise RuntimeError(f"preparing {len(items)} items on {workers} worker processes failed: a worker "
                                "died (out of memory, or a __main__ that spawned processes cannot import, such "
@@ -354,8 +353,8 @@ def _start_worker(config: TrackConfig) -> None:
 def _prepare_in_worker(item: tuple) -> tuple:
     """(motion name, reference fields but the step-rate qvel, feed-forward torques or None) of
     one item, in a worker process: the costly part of ``Tracker.prepare`` (reference
-    interpolation and grounding, inverse dynamics). The rest (qvel, the interpolated frame
-    velocities; controls; initial state) is cheaper to redo than to send back."""
+    interpolation and grounding, inverse dynamics). The rest (``reference_from``; controls;
+    initial state) is cheaper to redo than to send back."""
     from humos_sim.data import load_motion  # noqa: PLC0415
 
     config = _WORKER_TRACKER.config
@@ -363,8 +362,7 @@ def _prepare_in_worker(item: tuple) -> tuple:
     motion = load_motion(item[0])
     ref = build_reference(motion, body, config.timestep)
     ff = feedforward_torques(model, layout, ref, config) if config.feedforward else None
-    fields = {f.name: getattr(ref, f.name) for f in dataclasses.fields(ref) if f.name != "qvel"}
-    return motion.name, fields, ff
+    return motion.name, without_step_velocity(ref), ff
 
 
 def physical_memory() -> int:
