@@ -35,6 +35,7 @@ def main() -> int:
     parser.add_argument("--unique", type=int, default=16, help="distinct pairs prepared, repeated to --worlds")
     parser.add_argument("--identities", default="adult-male,adult-female", help="comma-separated identities")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--assist", action="store_true", help="assisted tracking (adds the residual percentiles)")
     parser.add_argument("--prepare-pairs", type=int, default=0,
                         help="also time preparing this many distinct pairs on --workers processes")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="preparation processes")
@@ -44,7 +45,7 @@ def main() -> int:
     from tracking.controller import TrackConfig  # noqa: PLC0415
     from tracking.rollout import Tracker  # noqa: PLC0415
 
-    config = TrackConfig()
+    config = TrackConfig(assist=args.assist)
     tracker = Tracker(config, backend="mujoco")
     prepared, prep = prepare(tracker, args.duration, args.unique, [s for s in args.identities.split(",") if s])
     items = repeat(prepared, args.worlds)
