@@ -409,7 +409,7 @@ def build_reference(motion: Motion, body, dt: float, ground: bool = True) -> Ref
 
 def reference_from(fields: dict) -> Reference:
     """The Reference of all its fields but ``qvel``, the frame velocities interpolated to every
-    step (``without_step_velocity`` inverts it: half the bytes, to send a reference between
+    step (``without_step_velocity`` inverts it: half a reference's bytes, to send one between
     processes)."""
     nstep = len(fields["qpos"]) - 1
     return Reference(**fields, qvel=frames_to_steps(fields["frame_qvel"], fields["frame_steps"], nstep))

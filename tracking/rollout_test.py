@@ -137,7 +137,6 @@ def test_parallel_preparation_equals_serial(walk, rest):
         for f in dataclasses.fields(a.reference):
             x, y = getattr(a.reference, f.name), getattr(b.reference, f.name)
             assert np.array_equal(x, y), f.name
-    for a, b in zip(serial, parallel):
         assert np.array_equal(a.job.control, b.job.control) and np.array_equal(a.job.state0, b.job.state0)
         assert b.job.model is a.model and b.job.control_spec == a.job.control_spec
 
