@@ -47,7 +47,8 @@ def main() -> int:
 
     config = TrackConfig(assist=args.assist)
     tracker = Tracker(config, backend="mujoco")
-    prepared, prep = prepare(tracker, args.duration, args.unique, [s for s in args.identities.split(",") if s])
+    identities = [s for s in args.identities.split(",") if s]
+    prepared, prep = prepare(tracker, args.duration, args.unique, identities)
     items = repeat(prepared, args.worlds)
     jobs = [p.job for p in items]
     start = time.perf_counter()
@@ -80,7 +81,6 @@ def main() -> int:
           f"{prep * 1e3:.1f} ms, frame plan {plan_s * 1e3:.3f} ms, inputs {inputs_s * 1e3:.3f} ms, "
           f"evaluation {evaluate_s * 1e3:.3f} ms per world", flush=True)
     if args.prepare_pairs:
-        identities = [s for s in args.identities.split(",") if s]
         _, serial = prepare(tracker, args.duration, args.prepare_pairs, identities)
         _, parallel = prepare(tracker, args.duration, args.prepare_pairs, identities, workers=args.workers)
         print(f"preparing {args.prepare_pairs} distinct {args.duration:g} s pairs: {serial * 1e3:.1f} ms per pair "

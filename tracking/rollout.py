@@ -200,9 +200,13 @@ class Prepared:
 
 
 def _prepare(motion, body, model, layout, config: TrackConfig) -> Prepared:
+    return _assemble(motion.name, body, model, layout, *_reference(motion, body, model, layout, config), config)
+
+
+def _reference(motion, body, model, layout, config: TrackConfig) -> tuple:
+    """(reference, feed-forward torques or None) of one item: the costly part of preparing it."""
     ref = build_reference(motion, body, config.timestep)
-    ff = feedforward_torques(model, layout, ref, config) if config.feedforward else None
-    return _assemble(motion.name, body, model, layout, ref, ff, config)
+    return ref, feedforward_torques(model, layout, ref, config) if config.feedforward else None
 
 
 def _assemble(name: str, body, model, layout, ref, ff: np.ndarray | None, config: TrackConfig) -> Prepared:
@@ -357,11 +361,8 @@ def _prepare_in_worker(item: tuple) -> tuple:
     initial state) is cheaper to redo than to send back."""
     from humos_sim.data import load_motion  # noqa: PLC0415
 
-    config = _WORKER_TRACKER.config
-    body, model, layout = _WORKER_TRACKER.model_for(item[1])
     motion = load_motion(item[0])
-    ref = build_reference(motion, body, config.timestep)
-    ff = feedforward_torques(model, layout, ref, config) if config.feedforward else None
+    ref, ff = _reference(motion, *_WORKER_TRACKER.model_for(item[1]), _WORKER_TRACKER.config)
     return motion.name, without_step_velocity(ref), ff
 
 
