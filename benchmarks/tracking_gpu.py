@@ -11,8 +11,10 @@ In one run, on one warp device (issue 9):
    the ratios), of the tracking device loop alone, and of the full tracking path (host batch
    arrays, upload, simulate with controls and reductions, download, ``evaluate_reduced_batch``),
    cold (a first call: it builds the engine) and warm (a second call on the same backend, which
-   reuses it, as every batch after the first does); ratio full / bare (goal >= 0.7), and where
-   the seconds went;
+   reuses it, as every batch after the first does), and pipelined (``--pipeline-batches``
+   batches of that many worlds in one warm call: each batch's evaluation overlaps the next
+   batch on the device, as in any run of more pairs than one batch holds); ratio full / bare
+   (goal >= 0.7), and where the seconds went;
 3. identity groups: the bare step of one batched model of N worlds vs ``--groups`` separate
    models (one identity each) of N / groups worlds stepped one after another;
 4. CPU: ``mujoco.rollout`` of the same jobs on all cores (``--cpu-threads``) and on one, and
@@ -36,6 +38,7 @@ Needs the bodies of ``--identities`` in $HUMOS_SIM_CACHE_DIR (or anny to build t
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import os
 import platform
@@ -162,23 +165,35 @@ def bare_step_rate(jobs: list, nstep: int, graph_steps: int, device: str, contro
     return nworld * replays * graph_steps / seconds
 
 
-def tracking_rate(prepared: list, config, options, device: str) -> dict:
-    """Steps/s of tracking ``prepared``: the device loop, and the full path of a first (cold) call
-    and of a second call on the same backend (warm: its engine and host buffers reused)."""
+def tracking_rate(prepared: list, config, options, device: str, batches: int) -> dict:
+    """Steps/s of tracking ``prepared`` (one batch): the device loop, and the full path of a
+    first (cold) call and of a second call on the same backend (warm: its engine and host buffers
+    reused); then the pipelined rate, a warm call of ``batches`` batches of as many worlds, where
+    each batch is evaluated while the device runs the next (only the last one's is not hidden)."""
     from tracking import warp_backend as wb  # noqa: PLC0415
+
+    def timed(backend, items) -> float:
+        start = time.perf_counter()
+        wb.track_prepared(items, config, backend)
+        return time.perf_counter() - start
 
     backend = wb.WarpBackend(options, max_speed=config.max_speed)
     steps = sum(p.reference.nstep for p in prepared)
-    walls = []
-    for _ in range(2):
-        start = time.perf_counter()
-        wb.track_prepared(prepared, config, backend)
-        walls.append(time.perf_counter() - start)
+    walls = [timed(backend, prepared) for _ in range(2)]
     cold = [r for r in backend.reports if r.build_seconds > 0]
     warm = backend.reports[len(cold):]
     backend.release()
-    return {"loop": steps / sum(r.seconds for r in warm), "cold": steps / walls[0], "warm": steps / walls[1],
-            "cold_parts": breakdown(cold, walls[0]), "warm_parts": breakdown(warm, walls[1])}
+    rates = {"loop": steps / sum(r.seconds for r in warm), "cold": steps / walls[0], "warm": steps / walls[1],
+             "cold_parts": breakdown(cold, walls[0]), "warm_parts": breakdown(warm, walls[1])}
+    if batches > 1:
+        backend = wb.WarpBackend(dataclasses.replace(options, max_worlds=len(prepared)), max_speed=config.max_speed)
+        items = prepared * batches
+        timed(backend, items)  # builds the engine of this job count
+        del backend.reports[:]
+        wall = timed(backend, items)
+        backend.release()
+        rates.update(pipelined=batches * steps / wall, pipelined_parts=breakdown(backend.reports, wall))
+    return rates
 
 
 def breakdown(reports: list, wall: float) -> str:
@@ -230,6 +245,8 @@ def main() -> int:
     parser.add_argument("--cpu-threads", type=int, default=None, help="mujoco.rollout threads (default: all cores)")
     parser.add_argument("--cpu-steps", type=int, default=500, help="steps per rollout in the CPU rate")
     parser.add_argument("--graph-steps", type=int, default=50, help="steps per captured CUDA graph")
+    parser.add_argument("--pipeline-batches", type=int, default=3,
+                        help="batches in the pipelined rate at each world count (1: not measured)")
     parser.add_argument("--assist", action="store_true", help="assisted tracking (root assist actuators)")
     parser.add_argument("--device", default=None, help="warp device (default: cuda:0 if present, else cpu)")
     parser.add_argument("--quick", action="store_true", help="small sizes: finishes in < 2 min on a GPU")
@@ -294,7 +311,7 @@ def main() -> int:
             items = repeat(rate_prepared, nworld)
             bare = bare_step_rate([p.job for p in items], args.steps, args.graph_steps, device)
             moving = bare_step_rate([p.job for p in items], args.steps, args.graph_steps, device, controls=True)
-            r = tracking_rate(items, config, options, device)
+            r = tracking_rate(items, config, options, device, args.pipeline_batches)
             _line(f"rates @ {nworld} worlds", f"bare step, held controls {bare:11.0f} steps/s | with the tracked "
                                               f"controls {moving:11.0f} steps/s (the denominator below)")
             text = (f"tracking loop {r['loop']:11.0f} ({r['loop'] / moving:.2f}x) | full path "
@@ -305,6 +322,9 @@ def main() -> int:
             text += ")"
             _line("", text)
             _line("", f"seconds cold: {r['cold_parts']} | warm: {r['warm_parts']}")
+            if "pipelined" in r:
+                _line("", f"pipelined, {args.pipeline_batches} batches of {nworld} worlds: {r['pipelined']:11.0f} "
+                          f"steps/s ({r['pipelined'] / moving:.2f}x bare) | seconds: {r['pipelined_parts']}")
 
     def groups_section() -> None:
         items = repeat(rate_prepared, mid)

@@ -6,7 +6,8 @@ reference frames) and turning the device-reduced outcome into ``TrackResult``s
 (``evaluate_reduced_batch``). This times both for ``--worlds`` repeated pairs of ``--duration``
 s: the inputs into a real engine's host buffers (warp's CPU device), the evaluation on the
 outcome of a 2-world run on the CPU device tiled to ``--worlds`` (so nothing is simulated at
-that size). Each part is run ``--repeats`` times; the last (warm allocator) is printed.
+that size). Each part is run ``--repeats`` times; the fastest (warm allocator, least
+disturbed) is printed.
 
     python benchmarks/tracking_host.py                       # 1024 worlds, 2 s pairs
     python benchmarks/tracking_host.py --duration 10 --worlds 512
@@ -34,7 +35,7 @@ def main() -> int:
     parser.add_argument("--duration", type=float, default=2.0, help="seconds per pair")
     parser.add_argument("--unique", type=int, default=16, help="distinct pairs prepared, repeated to --worlds")
     parser.add_argument("--identities", default="adult-male,adult-female", help="comma-separated identities")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--assist", action="store_true", help="assisted tracking (adds the residual percentiles)")
     parser.add_argument("--prepare-pairs", type=int, default=0,
                         help="also time preparing this many distinct pairs on --workers processes")
@@ -60,10 +61,11 @@ def main() -> int:
     engine = wb._Engine(jobs[0].model, wb._identity_fields(models), args.worlds, jobs[0].nstep, nframe, nslot,
                         jobs[0].control.shape[1], 0, "reduced", "cpu", wb.WarpOptions(device="cpu"),
                         plans[0].layout, config.max_speed)
+    inputs_s = np.inf
     for _ in range(args.repeats):
         start = time.perf_counter()
         wb._batch_inputs(jobs, plans, list(range(args.worlds)), engine)
-        inputs_s = (time.perf_counter() - start) / args.worlds
+        inputs_s = min(inputs_s, (time.perf_counter() - start) / args.worlds)
 
     backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
     (_, small), = backend.iter_reduced(jobs[:2], plans[:2])
@@ -72,10 +74,11 @@ def main() -> int:
                             else np.concatenate([getattr(small, f.name)] * tiles)[:args.worlds]
                             for f in dataclasses.fields(small)})
     config_dict = config.to_dict()
+    evaluate_s = np.inf
     for _ in range(args.repeats):
         start = time.perf_counter()
         results = wb.evaluate_reduced_batch(items, reduced, config, config_dict=config_dict)
-        evaluate_s = (time.perf_counter() - start) / args.worlds
+        evaluate_s = min(evaluate_s, (time.perf_counter() - start) / args.worlds)
         del results
     print(f"{args.worlds} worlds, {args.duration:g} s pairs ({jobs[0].nstep} steps): host preparation "
           f"{prep * 1e3:.1f} ms, frame plan {plan_s * 1e3:.3f} ms, inputs {inputs_s * 1e3:.3f} ms, "

@@ -176,15 +176,19 @@ def divergence_reason(time: float, why: str) -> str:
     return f"diverged at t={time:.3f} s: {why}"
 
 
-def percentile(values: np.ndarray, q: float) -> float:
-    """``np.percentile(values, q)`` (its default "linear" method) of a 1-D array by an O(n)
-    partial sort: ~10x faster on the per-step arrays of one clip (the GPU path evaluates
-    thousands of clips per batch on one host thread)."""
-    position = q / 100.0 * (values.size - 1)
+def percentile(values: np.ndarray, q: float):
+    """``np.percentile(values, q, axis=-1)`` (its default "linear" method) by an O(n) partial
+    sort: ~10x faster on the per-step arrays of one clip. Interpolated in float64 (float32 input
+    is partitioned as it is). A float for a 1-D array, else an array of the leading shape (the
+    GPU path evaluates the clips of a batch at once)."""
+    n = values.shape[-1]
+    position = q / 100.0 * (n - 1)
     lo = int(position)
-    hi = min(lo + 1, values.size - 1)
-    part = np.partition(values, (lo, hi))
-    return float(part[lo] + (part[hi] - part[lo]) * (position - lo))
+    hi = min(lo + 1, n - 1)
+    part = np.partition(values, (lo, hi), axis=-1)
+    low, high = part[..., lo].astype(np.float64), part[..., hi].astype(np.float64)
+    result = low + (high - low) * (position - lo)
+    return float(result) if values.ndim == 1 else result
 
 
 def _stats(values: np.ndarray) -> tuple[float, float]:

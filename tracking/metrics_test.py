@@ -110,3 +110,5 @@ def test_percentile_equals_numpy(q):
         values = rng.standard_normal(size) ** 2
         assert abs(percentile(values, q) - np.percentile(values, q)) <= 1e-12 * max(1.0, abs(values).max())
     assert percentile(np.zeros(5), q) == 0.0
+    rows = rng.standard_normal((4, 3, 50))
+    np.testing.assert_allclose(percentile(rows, q), np.percentile(rows, q, axis=-1), rtol=0, atol=1e-12)

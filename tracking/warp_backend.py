@@ -825,16 +825,19 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
     steps = np.stack([r.frame_steps for r in refs])
     joint_error, rel_error = reduced.joint_error, reduced.relative_error
 
-    # failure (tracking.metrics.evaluate): the first fall or divergence
-    div = reduced.diverged_step
+    # failure (tracking.metrics.evaluate): the first fall or divergence. Only an item with an
+    # error frame over the threshold, a non-foot touch or a divergence before its end can fail.
+    div, touch = reduced.diverged_step, reduced.first_touch_step
+    limit = np.where(div >= 0, div, nstep)
     mean_error = np.nan_to_num(joint_error, nan=np.inf).mean(axis=2)
+    bad = ((mean_error > config.fall_error_m) & (steps < limit[:, None])).any(axis=1)
     fail: list = [None] * n
     reasons = [""] * n
-    for k, p in enumerate(prepared):
-        touch, mask = int(reduced.first_touch_step[k]), int(reduced.first_touch_mask[k])
-        bodies = [name for j, name in enumerate(p.layout.touch_bodies) if (mask >> j) & 1]
-        step, reasons[k] = tm.first_fall(mean_error[k], steps[k], touch if touch >= 0 else None, bodies,
-                                         config.fall_error_m, int(div[k]) if div[k] >= 0 else nstep, dt)
+    for k in np.flatnonzero(bad | ((touch >= 0) & (touch < limit)) | (div >= 0)):
+        mask = int(reduced.first_touch_mask[k])
+        bodies = [name for j, name in enumerate(prepared[k].layout.touch_bodies) if (mask >> j) & 1]
+        step, reasons[k] = tm.first_fall(mean_error[k], steps[k], int(touch[k]) if touch[k] >= 0 else None, bodies,
+                                         config.fall_error_m, int(limit[k]), dt)
         if div[k] >= 0 and (step is None or div[k] <= step):
             step = int(div[k])
             reasons[k] = tm.divergence_reason(step * dt, reduced.divergence_reason(k))
@@ -854,20 +857,35 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
     cop = cop.reshape(n, -1, 2)
     assisted = prepared[0].layout.assist_sensor.stop > prepared[0].layout.assist_sensor.start
     nj = prepared[0].layout.joint_kp.shape[0]
+
+    # effort and residual statistics over each item's tracked steps (tracking.metrics._stats;
+    # zero residual without assist), for the whole chunk at once
+    # (a masked matrix product: ~3x faster than a masked sum over the middle axis)
+    scalars = reduced.step_scalars
+    tracked = (np.arange(nstep)[None, :] < end[:, None]).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        means_per_step = np.matmul(tracked[:, None, :], scalars.astype(np.float64))[:, 0] / end[:, None]
+    effort = np.stack([np.sqrt(means_per_step[:, 0] / nj), means_per_step[:, 1] / nj, means_per_step[:, 2]], axis=1)
+    p95 = np.zeros((n, 2))
+    if assisted:
+        whole = end == nstep
+        p95[whole] = tm.percentile(np.ascontiguousarray(scalars[whole, :, 3:5].transpose(0, 2, 1)), tm.P95)
+        for k in np.flatnonzero(~whole & (end > 0)):
+            p95[k] = tm.percentile(scalars[k, :end[k], 3:5].T, tm.P95)
+    else:
+        means_per_step[:, 3:5] = 0.0
+    empty = end == 0
+    effort[empty], means_per_step[empty], p95[empty] = np.nan, np.nan, np.nan
+
+    identities: dict[int, dict] = {}
     out = []
     for k, p in enumerate(prepared):
-        e = int(end[k])
-        scalars = reduced.step_scalars[k, :e]
-        sums = scalars.sum(axis=0, dtype=np.float64)
-        if e == 0:
-            force_stats = torque_stats = (float("nan"),) * 2
-            effort = (float("nan"),) * 3
-        else:  # residual statistics as tracking.metrics._stats (zero residual without assist)
-            force_stats, torque_stats = ((float(sums[c] / e), tm.percentile(scalars[:, c].astype(np.float64), tm.P95))
-                                         if assisted else (0.0, 0.0) for c in (3, 4))
-            effort = (float(np.sqrt(sums[0] / (e * nj))), float(sums[1] / (e * nj)), float(sums[2] / e))
+        identity = identities.setdefault(id(p.identity), p.identity.to_dict())
         metrics = tm.clip_metrics_from(refs[k].duration, p.layout, dt, fail[k], reasons[k], float(mpjpe[k]),
-                                       float(relative[k]), int(nframes[k]), force_stats, torque_stats, effort)
+                                       float(relative[k]), int(nframes[k]),
+                                       (float(means_per_step[k, 3]), float(p95[k, 0])),
+                                       (float(means_per_step[k, 4]), float(p95[k, 1])),
+                                       tuple(float(v) for v in effort[k]))
         arrays = {
             "frame_times": refs[k].frame_times, "qpos": reduced.frame_qpos[k], "ref_qpos": refs[k].qpos[steps[k]],
             "joint_error_m": joint_error[k], "hinge_error_rad": reduced.hinge_error[k],
@@ -875,7 +893,7 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
             "residual_force": means[k, :, 6:9], "residual_torque": means[k, :, 9:12],
             "joint_torque": means[k, :, kernels.NACC_FIXED:],
         }
-        out.append(TrackResult(motion=p.motion_name, identity=p.identity.to_dict(), identity_label=p.identity.label,
+        out.append(TrackResult(motion=p.motion_name, identity=dict(identity), identity_label=p.identity.label,
                                config={**config_dict, "backend": backend}, metrics=metrics, arrays=arrays))
     return out
 
