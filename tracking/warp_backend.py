@@ -64,8 +64,8 @@ _FILL_THREADS = 8
 _FILL_VALUES_PER_THREAD = 1 << 22
 # Engine arrays with a host buffer: the inputs ``_batch_inputs`` fills (qfrc only for jobs with
 # applied forces, the slots and reference only in reduced mode), the outputs read back.
-_REDUCED_INPUTS = ("cum_slot", "frame_slot", "ref_qpos")
-_REDUCED_OUTPUTS = ("cum", "frame_qpos", "joint_error", "relative_error", "hinge_error", "scalars", "diverged",
+_REDUCED_INPUTS = ("cum_slot", "frame_slot", "ref_qpos", "window")
+_REDUCED_OUTPUTS = ("window_mean", "frame_qpos", "joint_error", "relative_error", "hinge_error", "scalars", "diverged",
                     "touch")
 _FULL_OUTPUTS = ("states", "sensors")
 
@@ -236,11 +236,9 @@ class Reduced:
     """(n, F, 22) the same, both relative to the root body."""
     hinge_error: np.ndarray
     """(n, F, nq - 7) |hinge angle - reference| (rad), wrapped to [0, pi]."""
-    window_sums: np.ndarray
-    """(n, F, 12 + 63) per-frame window sums: floor force on the body (3), its torque about the
+    window_means: np.ndarray
+    """(n, F, 12 + 63) per-frame window means: floor force on the body (3), its torque about the
     origin (3), residual force (3) and torque (3), hinge torques (63)."""
-    window_steps: np.ndarray
-    """(n, F) steps in each window (divide window_sums by it for window means)."""
     step_scalars: np.ndarray
     """(n, nstep, 5) float32 per step: sum tau^2, sum |tau|, sum |tau qd| over hinges, |residual
     force|, |residual torque|."""
@@ -315,6 +313,9 @@ class _Engine:
             self.cum_slot = z((nworld, nstep + 1) if reduce else (1, 1), dtype=int)
             self.frame_slot = z((nworld, nstep + 1) if reduce else (1, 1), dtype=int)
             self.cum = z((nworld, nslot, nacc) if reduce else (1, 1, 1), dtype=wp.float64)
+            nwindow = max(1, nslot // 2)  # one window per frame
+            self.window = z((nworld, nwindow, 3) if reduce else (1, 1, 1), dtype=int)
+            self.window_mean = z((nworld, nwindow, nacc) if reduce else (1, 1, 1), dtype=wp.float64)
             self.frame_qpos = z((nworld, nframe, template.nq) if reduce else (1, 1, 1), dtype=float)
             self.frame_xpos = z((nworld, nframe, 22) if reduce else (1, 1, 1), dtype=wp.vec3)
             self.ref_qpos = z((nworld, nframe, template.nq) if reduce else (1, 1, 1), dtype=float)
@@ -428,6 +429,8 @@ class _Engine:
             overflow = int(np.bitwise_or.reduce(self.d.overflow.numpy() & _OVERFLOW_FATAL))
             if self.mode == "reduced":
                 self._frame_errors()
+                wp.launch(kernels.window_means, dim=self.window_mean.shape, inputs=[self.cum, self.window],
+                          outputs=[self.window_mean])
             wp.synchronize_device()
             return overflow
 
@@ -467,6 +470,7 @@ def _bytes_per_world(nstep: int, nframe: int, nslot: int, ncontrol: int, nq: int
         nacc = kernels.NACC_FIXED + njoint
         frames = 2 * (nq + 66) + 2 * 22 + njoint  # qpos and xpos of sim and reference, errors
         total += 8 * (nstep + 1) + 8 * nacc * (nslot + 1) + 4 * nframe * frames + 4 * nstep * _NSCALAR
+        total += (4 * 3 + 8 * nacc) * (nslot // 2)  # frame windows and their means
     else:
         total += 4 * nstep * (1 + nq + nv + nsensor)
     return total
@@ -607,26 +611,24 @@ class WarpBackend:
         may evaluate meanwhile, in a thread). The arrays are copies: the engine's buffers are
         reused by the next batch."""
         for idx, engine in self._batches(jobs, plans, "reduced", progress):
-            cum, frame_qpos = engine.download("cum"), engine.download("frame_qpos")
+            window_mean, frame_qpos = engine.download("window_mean"), engine.download("frame_qpos")
             errors = [engine.download(name) for name in ("joint_error", "relative_error", "hinge_error")]
             scalars = engine.download("scalars")
             diverged, touch = engine.download("diverged"), engine.download("touch")
             groups: dict[tuple, list[int]] = {}
             for w, i in enumerate(idx):
                 groups.setdefault(plans[i].shape_key, []).append(w)
-            for (nstep, _), worlds in groups.items():
+            for (nstep, nwindow), worlds in groups.items():
                 w = np.asarray(worlds)
                 group_plans = [plans[idx[k]] for k in worlds]
                 frames = np.stack([p.frame_index for p in group_plans])
-                edges = np.stack([p.edge_index for p in group_plans])
                 rows = w[:, None]
                 yield [idx[k] for k in worlds], Reduced(
                     frame_qpos=frame_qpos[rows, frames].astype(np.float64),
                     joint_error=errors[0][rows, frames].astype(np.float64),
                     relative_error=errors[1][rows, frames].astype(np.float64),
                     hinge_error=errors[2][rows, frames].astype(np.float64),
-                    window_sums=cum[rows, edges[:, 1]] - cum[rows, edges[:, 0]],
-                    window_steps=np.stack([p.hi - p.lo for p in group_plans]).astype(np.float64),
+                    window_means=window_mean[w, :nwindow],
                     step_scalars=scalars[w, :nstep],
                     diverged_step=diverged[w, 0], diverged_code=diverged[w, 1],
                     first_touch_step=touch[w, 0], first_touch_mask=touch[w, 1],
@@ -723,6 +725,8 @@ class _BatchInput:
     frame_slot: np.ndarray | None = None
     ref_qpos: np.ndarray | None = None
     """(nworld, engine nframe, nq) float32 reference configuration at each distinct frame step."""
+    window: np.ndarray | None = None
+    """(nworld, engine frames, 3) int32 per frame window: sum slots of its edges, step count."""
 
 
 def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
@@ -770,6 +774,8 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
     batch.ref_qpos = engine.staging("ref_qpos")
     batch.ref_qpos.fill(0.0)
     batch.ref_qpos[:, :, 3] = 1.0  # unit quaternions in unused rows
+    batch.window = engine.staging("window")
+    batch.window.fill(0)
     for w, i in enumerate(idx):
         plan = plans[i]
         if plan.nstep != jobs[i].nstep:
@@ -778,6 +784,7 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
         batch.ref_qpos[w, plan.frame_index] = plan.ref_qpos
         batch.cum_slot[w, plan.edges] = np.arange(plan.edges.shape[0])
         batch.frame_slot[w, plan.unique_steps] = np.arange(nunique)
+        batch.window[w, :plan.lo.shape[0]] = np.stack([plan.edge_index[0], plan.edge_index[1], plan.hi - plan.lo], 1)
     return batch
 
 
@@ -850,7 +857,7 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
         count = np.where(nframes > 0, nframes * joint_error.shape[2], np.nan)
         mpjpe = 1e3 * np.where(frames[..., None], joint_error, 0.0).sum(axis=(1, 2)) / count
         relative = 1e3 * np.where(frames[..., None], rel_error, 0.0).sum(axis=(1, 2)) / count
-    means = reduced.window_sums / reduced.window_steps[..., None]
+    means = reduced.window_means
     weight = np.array([p.layout.mass * GRAVITY for p in prepared])
     min_fz = np.repeat(config.min_support_fraction * weight, steps.shape[1])
     cop = tm.center_of_pressure(means[..., 0:3].reshape(-1, 3), means[..., 3:6].reshape(-1, 3), min_fz)

@@ -160,7 +160,7 @@ def test_batch_split_gives_same_results(runs):
     assert backend.reports[0].build_seconds > 0 and backend.reports[1].build_seconds == 0  # one engine
     for a, b in zip(split, runs["reduced"][:2]):
         assert np.allclose(a.frame_qpos, b.frame_qpos, atol=1e-6)
-        assert np.allclose(a.window_sums, b.window_sums, rtol=1e-4, atol=1e-2)  # float32, batch-size order
+        assert np.allclose(a.window_means, b.window_means, rtol=1e-4, atol=1e-2)  # float32, batch-size order
     assert wb.data_bytes_per_world(jobs[0].model, backend.options, "cpu") > 0
 
 
@@ -174,7 +174,7 @@ def test_engine_reused_across_calls(runs):
     other = backend.run_reduced(jobs[:1], plans[:1])
     assert [r.build_seconds > 0 for r in backend.reports] == [True, False, True]
     for a, b in zip(first, again):
-        assert np.array_equal(a.frame_qpos, b.frame_qpos) and np.array_equal(a.window_sums, b.window_sums)
+        assert np.array_equal(a.frame_qpos, b.frame_qpos) and np.array_equal(a.window_means, b.window_means)
         assert np.array_equal(a.step_scalars, b.step_scalars)
         assert np.array_equal(a.first_touch_step, b.first_touch_step)
     assert np.allclose(other[0].frame_qpos, first[0].frame_qpos, atol=1e-6)  # float32, batch-size order

@@ -5,7 +5,8 @@ running sums at frame-window edges, the state at reference frames, hinge-torque 
 ``mujoco_warp.step``, ``post_step`` (floor wrench and residual from the sensors, joint positions
 at reference frames, divergence, first non-foot floor contact) and ``advance`` (the device step
 counter); after the loop, ``set_frame_qpos`` / ``get_frame_xpos`` around ``mujoco_warp.kinematics``
-give the reference joint positions and ``frame_errors`` the per-frame joint and hinge errors.
+give the reference joint positions, ``frame_errors`` the per-frame joint and hinge errors and
+``window_means`` each frame's window means from the running sums.
 Arguments are grouped as in mujoco_warp: model, data in, inputs, data out, outputs.
 
 Per-step and per-frame arrays are world-major ([world, step or frame, ...]): each world's rows
@@ -266,3 +267,24 @@ def frame_errors(
     for i in range(hinge_error_out.shape[2]):
         d = frame_qpos_in[worldid, frame, 7 + i] - ref_qpos_in[worldid, frame, 7 + i]
         hinge_error_out[worldid, frame, i] = wp.abs(d - TWO_PI * wp.round(d / TWO_PI))
+
+
+@wp.kernel
+def window_means(
+    # In:
+    cum_in: wp.array3d(dtype=wp.float64),
+    window_in: wp.array3d(dtype=int),
+    # Out:
+    window_mean_out: wp.array3d(dtype=wp.float64),
+):
+    """Per frame window (sum slot of its first step, of one past its last, step count) the mean
+    of each running-sum column over the window (``tracking.metrics.window_means``); 0 in unused
+    rows (step count 0)."""
+    worldid, window, c = wp.tid()
+    count = window_in[worldid, window, 2]
+    if count <= 0:
+        window_mean_out[worldid, window, c] = wp.float64(0.0)
+        return
+    lo = window_in[worldid, window, 0]
+    hi = window_in[worldid, window, 1]
+    window_mean_out[worldid, window, c] = (cum_in[worldid, hi, c] - cum_in[worldid, lo, c]) / wp.float64(count)
