@@ -139,7 +139,8 @@ def _rigid_min(row: np.ndarray, offset: np.ndarray, hull: np.ndarray, bones) -> 
         sel = slice(start, start + POSE_CHUNK)
         arms = row[sel][:, bones]  # (t, nb, 3)
         z = single_thread_matmul(arms.reshape(-1, 3), hull.T).reshape(arms.shape[0], arms.shape[1], -1)
-        out[sel] = (z + offset[sel][:, bones, None]).reshape(z.shape[0], -1).min(axis=1)
+        # min over the points first: adding a frame's bone offset after it is exact (rounding is monotone)
+        out[sel] = (z.min(axis=2) + offset[sel][:, bones]).min(axis=1)
     return out
 
 
