@@ -866,8 +866,8 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
     nj = prepared[0].layout.joint_kp.shape[0]
 
     # effort and residual statistics over each item's tracked steps (tracking.metrics._stats;
-    # zero residual without assist), for the whole chunk at once
-    # (a masked matrix product: ~3x faster than a masked sum over the middle axis)
+    # zero residual without assist), for the whole chunk at once: the means by a masked matrix
+    # product (~3x faster than a masked sum over the middle axis)
     scalars = reduced.step_scalars
     tracked = (np.arange(nstep)[None, :] < end[:, None]).astype(np.float64)
     with np.errstate(invalid="ignore", divide="ignore"):
