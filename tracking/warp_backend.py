@@ -58,6 +58,9 @@ _MAX_BUFFER_DOUBLINGS = 3
 # reuses from chunk to chunk instead of faulting in fresh pages (ours, measured: 2.8 s per GiB of
 # fresh pages on the 2-core CI machine, against 0.15 s to rewrite them).
 _EVALUATE_CHUNK = 128
+# Jobs per Reduced that iter_reduced yields (ours): small enough that evaluating the first piece
+# overlaps copying out the rest of a batch, large enough to vectorise the evaluation.
+_YIELD_WORLDS = 1024
 # Host threads filling a batch's controls (ours): at most this many, each with at least
 # _FILL_VALUES_PER_THREAD floats (~16 MB; smaller batches fill on the calling thread).
 _FILL_THREADS = 8
@@ -607,9 +610,10 @@ class WarpBackend:
     def iter_reduced(self, jobs: Sequence, plans: Sequence[FramePlan],
                      progress: Callable[[int], None] | None = None):
         """Yield (job indices, their ``Reduced``) per batch and per ``FramePlan.shape_key``
-        within it; the next batch is simulated only when the caller asks for it (so the caller
-        may evaluate meanwhile, in a thread). The arrays are copies: the engine's buffers are
-        reused by the next batch."""
+        within it, in pieces of at most ``_YIELD_WORLDS`` jobs (a caller evaluating on a thread
+        starts on the first while the next are copied out); the next batch is simulated only
+        when the caller asks for it (so the caller may evaluate meanwhile). The arrays are
+        copies: the engine's buffers are reused by the next batch."""
         for idx, engine in self._batches(jobs, plans, "reduced", progress):
             window_mean, frame_qpos = engine.download("window_mean"), engine.download("frame_qpos")
             errors = [engine.download(name) for name in ("joint_error", "relative_error", "hinge_error")]
@@ -618,7 +622,9 @@ class WarpBackend:
             groups: dict[tuple, list[int]] = {}
             for w, i in enumerate(idx):
                 groups.setdefault(plans[i].shape_key, []).append(w)
-            for (nstep, nwindow), worlds in groups.items():
+            pieces = [(key, worlds[start:start + _YIELD_WORLDS]) for key, worlds in groups.items()
+                      for start in range(0, len(worlds), _YIELD_WORLDS)]
+            for (nstep, nwindow), worlds in pieces:
                 w = np.asarray(worlds)
                 group_plans = [plans[idx[k]] for k in worlds]
                 frames = np.stack([p.frame_index for p in group_plans])

@@ -152,6 +152,20 @@ def test_batch_evaluation_equals_one_by_one(runs):
         wb.evaluate_reduced_batch(prepared[:2], groups[0][1], config)
 
 
+def test_iter_reduced_yields_pieces(runs, monkeypatch):
+    """A batch is yielded in pieces of at most _YIELD_WORLDS jobs, each equal to its jobs'
+    outcomes yielded whole."""
+    monkeypatch.setattr(wb, "_YIELD_WORLDS", 2)
+    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=runs["config"].max_speed)
+    pieces = list(backend.iter_reduced(runs["jobs"], runs["plans"]))
+    assert [idx for idx, _ in pieces] == [[0, 1], [2]] and len(backend.reports) == 1
+    for idx, reduced in pieces:
+        for k, i in enumerate(idx):
+            whole, piece = runs["reduced"][i], reduced.item(k)
+            for f in dataclasses.fields(wb.Reduced):
+                assert np.array_equal(getattr(piece, f.name), getattr(whole, f.name), equal_nan=True), f.name
+
+
 def test_batch_split_gives_same_results(runs):
     config, jobs, plans = runs["config"], runs["jobs"][:2], runs["plans"][:2]
     backend = wb.WarpBackend(wb.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
