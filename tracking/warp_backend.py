@@ -893,7 +893,9 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
     identities: dict[int, dict] = {}
     out = []
     for k, p in enumerate(prepared):
-        identity = identities.setdefault(id(p.identity), p.identity.to_dict())
+        identity = identities.get(id(p.identity))
+        if identity is None:
+            identity = identities[id(p.identity)] = p.identity.to_dict()
         metrics = tm.clip_metrics_from(refs[k].duration, p.layout, dt, fail[k], reasons[k], float(mpjpe[k]),
                                        float(relative[k]), int(nframes[k]),
                                        (float(means_per_step[k, 3]), float(p95[k, 0])),
