@@ -209,15 +209,16 @@ class FramePlan:
     """(F,) one past its last step."""
     edges: np.ndarray = dataclasses.field(init=False)
     """(E,) distinct window edges: the device stores the running sums at each (sum slot e)."""
-    edge_index: np.ndarray = dataclasses.field(init=False)
-    """(2, F) sum slots of each frame's lo and hi."""
+    window: np.ndarray = dataclasses.field(init=False)
+    """(F, 3) per frame: sum slots of its lo and hi, and its step count (hi - lo); the device
+    differences and averages the running sums by it (``warp_kernels.window_means``)."""
 
     def __post_init__(self) -> None:
         self.unique_steps, self.frame_index = np.unique(self.frame_steps, return_inverse=True)
         self.lo = np.clip(self.frame_steps - self.half, 0, self.nstep - 1)
         self.hi = np.clip(self.frame_steps + self.half, 0, self.nstep - 1) + 1
         self.edges, inverse = np.unique(np.concatenate([self.lo, self.hi]), return_inverse=True)
-        self.edge_index = inverse.reshape(2, -1)
+        self.window = np.stack([inverse[:len(self.lo)], inverse[len(self.lo):], self.hi - self.lo], axis=1)
 
     @property
     def shape_key(self) -> tuple[int, int]:
@@ -790,7 +791,7 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
         batch.ref_qpos[w, plan.frame_index] = plan.ref_qpos
         batch.cum_slot[w, plan.edges] = np.arange(plan.edges.shape[0])
         batch.frame_slot[w, plan.unique_steps] = np.arange(nunique)
-        batch.window[w, :plan.lo.shape[0]] = np.stack([plan.edge_index[0], plan.edge_index[1], plan.hi - plan.lo], 1)
+        batch.window[w, :plan.window.shape[0]] = plan.window
     return batch
 
 
