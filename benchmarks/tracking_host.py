@@ -42,6 +42,7 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="preparation processes")
     args = parser.parse_args()
 
+    from tracking import reduced as rd  # noqa: PLC0415
     from tracking import warp_backend as wb  # noqa: PLC0415
     from tracking.controller import TrackConfig  # noqa: PLC0415
     from tracking.rollout import Tracker  # noqa: PLC0415
@@ -53,7 +54,7 @@ def main() -> int:
     items = repeat(prepared, args.worlds)
     jobs = [p.job for p in items]
     start = time.perf_counter()
-    plans = [wb.frame_plan(p, config) for p in items]
+    plans = [rd.frame_plan(p, config) for p in items]
     plan_s = (time.perf_counter() - start) / args.worlds
     models = list({id(j.model): j.model for j in jobs}.values())
     nframe = max(len(p.unique_steps) for p in plans)
@@ -70,14 +71,14 @@ def main() -> int:
     backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
     (_, small), = backend.iter_reduced(jobs[:2], plans[:2])
     tiles = -(-args.worlds // 2)
-    reduced = wb.Reduced(**{f.name: getattr(small, f.name) if f.name == "max_speed"
+    reduced = rd.Reduced(**{f.name: getattr(small, f.name) if f.name == "max_speed"
                             else np.concatenate([getattr(small, f.name)] * tiles)[:args.worlds]
                             for f in dataclasses.fields(small)})
     config_dict = config.to_dict()
     evaluate_s = np.inf
     for _ in range(args.repeats):
         start = time.perf_counter()
-        results = wb.evaluate_reduced_batch(items, reduced, config, config_dict=config_dict)
+        results = rd.evaluate_reduced_batch(items, reduced, config, config_dict=config_dict)
         evaluate_s = min(evaluate_s, (time.perf_counter() - start) / args.worlds)
         del results
     print(f"{args.worlds} worlds, {args.duration:g} s pairs ({jobs[0].nstep} steps): host preparation "

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from humos_sim.errors import InputError
+from tracking import reduced as rd
 from tracking import warp_backend as wb
 from tracking.controller import TrackConfig, build_model
 from tracking.metrics import evaluate
@@ -58,7 +59,7 @@ def runs(adult_male_body):
     cpu = MujocoBackend(1).run(jobs)
     backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
     full = backend.run(jobs)
-    plans = [wb.frame_plan(p, config) for p in prepared]
+    plans = [rd.frame_plan(p, config) for p in prepared]
     reduced = backend.run_reduced(jobs, plans)
     return dict(config=config, prepared=prepared, jobs=jobs, cpu=cpu, full=full, reduced=reduced, plans=plans,
                 backend=backend)
@@ -98,7 +99,7 @@ def test_parity_per_clip(runs):
     for p, c, f, r in zip(runs["prepared"][:2], runs["cpu"], runs["full"], runs["reduced"]):
         ec = evaluate(p, c, config).metrics
         ef = evaluate(p, f, config, "warp").metrics
-        er = wb.evaluate_reduced(p, r, config).metrics
+        er = rd.evaluate_reduced(p, r, config).metrics
         for m in (ef, er):
             assert m.success == ec.success and m.time_to_fall_s == ec.time_to_fall_s
             assert abs(m.mpjpe_mm - ec.mpjpe_mm) < MPJPE_TOL_MM
@@ -112,7 +113,7 @@ def test_reduced_equals_full_evaluation(runs):
     config = runs["config"]
     for p, f, r in zip(runs["prepared"], runs["full"], runs["reduced"]):
         a = evaluate(p, f, config, "warp")
-        b = wb.evaluate_reduced(p, r, config)
+        b = rd.evaluate_reduced(p, r, config)
         assert a.metrics.failure_reason == b.metrics.failure_reason
         for name in ("mpjpe_mm", "residual_force_mean_n", "residual_force_p95_n", "residual_torque_mean_nm",
                      "torque_rms_nm", "torque_abs_mean_nm", "power_abs_mean_w"):
@@ -128,9 +129,9 @@ def test_reduced_equals_full_evaluation(runs):
 
 def test_pathological_item_fails_alone(runs):
     config = runs["config"]
-    bad = wb.evaluate_reduced(runs["prepared"][2], runs["reduced"][2], config).metrics
+    bad = rd.evaluate_reduced(runs["prepared"][2], runs["reduced"][2], config).metrics
     assert not bad.success and bad.failure_reason and bad.time_to_fall_s < DURATION
-    good = [wb.evaluate_reduced(p, r, config).metrics for p, r in zip(runs["prepared"][:2], runs["reduced"][:2])]
+    good = [rd.evaluate_reduced(p, r, config).metrics for p, r in zip(runs["prepared"][:2], runs["reduced"][:2])]
     assert all(m.success for m in good)
 
 
@@ -141,15 +142,15 @@ def test_batch_evaluation_equals_one_by_one(runs):
     backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
     groups = list(backend.iter_reduced(runs["jobs"], runs["plans"]))
     assert len(groups) == 1 and groups[0][0] == [0, 1, 2] and len(groups[0][1]) == 3
-    together = wb.evaluate_reduced_batch(prepared, groups[0][1], config)
+    together = rd.evaluate_reduced_batch(prepared, groups[0][1], config)
     for k, (p, r) in enumerate(zip(prepared, runs["reduced"])):
-        alone = wb.evaluate_reduced(p, r, config)
+        alone = rd.evaluate_reduced(p, r, config)
         assert dataclasses.asdict(together[k].metrics) == dataclasses.asdict(alone.metrics)
         for key, value in alone.arrays.items():
             assert np.array_equal(together[k].arrays[key], value, equal_nan=True), key
     assert not together[2].metrics.success and together[0].metrics.success
     with pytest.raises(InputError, match="reduced"):
-        wb.evaluate_reduced_batch(prepared[:2], groups[0][1], config)
+        rd.evaluate_reduced_batch(prepared[:2], groups[0][1], config)
 
 
 def test_iter_reduced_yields_pieces(runs, monkeypatch):
@@ -162,7 +163,7 @@ def test_iter_reduced_yields_pieces(runs, monkeypatch):
     for idx, reduced in pieces:
         for k, i in enumerate(idx):
             whole, piece = runs["reduced"][i], reduced.item(k)
-            for f in dataclasses.fields(wb.Reduced):
+            for f in dataclasses.fields(rd.Reduced):
                 assert np.array_equal(getattr(piece, f.name), getattr(whole, f.name), equal_nan=True), f.name
 
 
@@ -225,10 +226,10 @@ def test_gpu_parity(adult_male_body, assist):
     jobs = [p.job for p in prepared]
     cpu = MujocoBackend().run(jobs)
     backend = wb.WarpBackend(wb.WarpOptions(device="cuda:0"), max_speed=config.max_speed)
-    reduced = backend.run_reduced(jobs, [wb.frame_plan(p, config) for p in prepared])
+    reduced = backend.run_reduced(jobs, [rd.frame_plan(p, config) for p in prepared])
     for p, c, r in zip(prepared, cpu, reduced):
         ec = evaluate(p, c, config).metrics
-        eg = wb.evaluate_reduced(p, r, config).metrics
+        eg = rd.evaluate_reduced(p, r, config).metrics
         assert eg.success == ec.success
         if ec.time_to_fall_s is not None:
             assert abs(eg.time_to_fall_s - ec.time_to_fall_s) < 0.25
