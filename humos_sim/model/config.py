@@ -89,6 +89,11 @@ class LossConfig:
     cycle: float = _field(1.0, "λ_cycle: geodesic rotation + smooth-L1 root cycle loss (seed eq. 1-2, 9).")
     physics: float = _field(1.0, "λ_physics: penetrate + float + slide on M̂_A→B posed on body B (seed §3.3, eq. 9).")
     dyn: float = _field(1e-4, "λ_dyn: Geman-McClure distance CoP-ZMP (seed eq. 6, 9).")
+    pos_beta: float = _field(
+        0.01, "β (m) of the smooth-L1 root term L_pos (seed eq. 2 writes an L1 norm, its text says smooth L1). "
+              "torch's default β = 1 m makes it ½e² for every error under a metre: a 2 cm root error then pulls "
+              "with 0.02, fifty times weaker than the L1 norm, and the decoded root jitters (twice the source's "
+              "horizontal acceleration at β = 1). 1 cm keeps it L1 above a centimetre, smooth below.")
     kl: float = _field(1e-5, "λ_KL: KL of both latents to N(0, I) (seed eq. 7, 9).")
     latent: float = _field(1e-2, "λ_E: L1 between z_A and z_A→B (seed eq. 8, 9).")
     recon: float = _field(
@@ -117,6 +122,8 @@ class LossConfig:
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ConfigError(f"loss.{name}: expected a finite weight >= 0, got {value}")
+        if not math.isfinite(self.pos_beta) or self.pos_beta <= 0:
+            raise ConfigError(f"loss.pos_beta: expected a finite length > 0 in m, got {self.pos_beta}")
         _choice(self, "zmp", ("standard", "humos"))
         _choice(self, "mesh", ("full", "low"))
         _choice(self, "body_model", ("anny", "synthetic"))

@@ -19,7 +19,6 @@ from humos_sim.model.cvae import CycleOutput, LatentDistribution
 from humos_sim.skeleton import FOOT_JOINTS, NUM_JOINTS
 
 GEODESIC_EPS = 1e-7  # ours: keeps the sine's square root differentiable at zero angle
-SMOOTH_L1_BETA = 1.0  # torch default (the seed names "smooth L1" without a beta)
 
 
 class PoseFn(Protocol):
@@ -121,13 +120,15 @@ def geodesic_angle(r0: Tensor, r1: Tensor) -> Tensor:
     return torch.atan2(sin, cos)
 
 
-def cycle_loss(pred: Tensor, target: Tensor, codec: FeatureCodec) -> dict[str, Tensor]:
-    """L_cycle = L_rot + L_pos between M̂_A→A and M_A (seed eq. 1-2; means, see module)."""
+def cycle_loss(pred: Tensor, target: Tensor, codec: FeatureCodec,
+               pos_beta: float = LossConfig.pos_beta) -> dict[str, Tensor]:
+    """L_cycle = L_rot + L_pos between M̂_A→A and M_A (seed eq. 1-2; means, see module);
+    L_pos is smooth L1 with β = ``pos_beta`` m (:attr:`LossConfig.pos_beta`)."""
     root_p, rot_p = codec.split(pred)
     root_t, rot_t = codec.split(target)
     angle = geodesic_angle(codec.rotation_6d_to_matrix(rot_t), codec.rotation_6d_to_matrix(rot_p))
     rot = angle.mean()
-    pos = F.smooth_l1_loss(root_p, root_t, beta=SMOOTH_L1_BETA)
+    pos = F.smooth_l1_loss(root_p, root_t, beta=pos_beta)
     return {"rot": rot, "pos": pos, "cycle": rot + pos}
 
 
@@ -150,14 +151,14 @@ def total_loss(out: CycleOutput, target: Tensor, codec: FeatureCodec, cfg: LossC
     The physics and dynamic-stability terms pose M̂_A→B on body B only when their weight is
     non-zero; they see float32 inputs.
     """
-    terms = cycle_loss(out.motion_aa.float(), target.float(), codec)
+    terms = cycle_loss(out.motion_aa.float(), target.float(), codec, cfg.pos_beta)
     terms["kl"] = kl_to_standard_normal(out.latent_a) + kl_to_standard_normal(out.latent_ab)
     terms["latent"] = latent_l1(out.latent_a, out.latent_ab)
     total = cfg.cycle * terms["cycle"] + cfg.kl * terms["kl"] + cfg.latent * terms["latent"]
     if cfg.recon > 0:
         if out.motion_rec is None:
             raise ValueError("loss.recon > 0 needs the model's reconstruction (forward(..., reconstruct=True))")
-        terms["recon"] = cycle_loss(out.motion_rec.float(), target.float(), codec)["cycle"]
+        terms["recon"] = cycle_loss(out.motion_rec.float(), target.float(), codec, cfg.pos_beta)["cycle"]
         total = total + cfg.recon * terms["recon"]
     if cfg.content > 0:
         terms["content"] = cycle_loss(out.motion_ab.float(), target.float(), codec)["rot"]

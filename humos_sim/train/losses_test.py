@@ -48,6 +48,23 @@ def test_cycle_loss_zero_on_itself_and_positive_otherwise():
     assert cycle_loss(moved, feats, codec)["pos"] > 0
 
 
+def test_root_term_is_the_l1_norm_of_seed_eq_2_above_its_beta():
+    # A 4 cm root error along x on every frame: L1 gives (0.04 - β/2) / 3 per coordinate mean
+    # and a gradient of sign(e) / N, as strong as for a large error (torch's β = 1 m would give
+    # 0.04² / 6 and a gradient 25x weaker).
+    codec = feature_codec()
+    feats = _features().double()
+    moved = feats.clone().requires_grad_(True)
+    with torch.no_grad():
+        moved[..., 0] += 0.04
+    pos = cycle_loss(moved, feats, codec, pos_beta=0.01)["pos"]
+    assert pos.item() == pytest.approx((0.04 - 0.005) / 3, rel=1e-9)
+    pos.backward()
+    n = feats.shape[0] * feats.shape[1] * 3
+    assert torch.allclose(moved.grad[..., 0], torch.full_like(moved.grad[..., 0], 1 / n))
+    assert cycle_loss(moved, feats, codec, pos_beta=1.0)["pos"].item() == pytest.approx(0.04**2 / 6, rel=1e-9)
+
+
 def test_kl_and_latent_terms():
     zeros = torch.zeros(4, 8)
     assert kl_to_standard_normal(LatentDistribution(zeros, zeros, zeros)) == 0
