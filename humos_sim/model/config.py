@@ -343,7 +343,7 @@ def _demo_small() -> HumosConfig:
     cfg.loss.recon = 1.0
     # Keeps M̂_A→B moving like M_A (loss.content): without it, 1 100 more CPU steps shrank the
     # retargeted walk's root path from 0.58 to 0.34 m (source 1.22 m); with it, 1.07 m (1.13 m
-    # after 2 460 steps: step 4 218, which the shipped asset continues; README).
+    # after 2 460 steps: step 4 218, which the shipped asset (step 7 758) continues; README).
     cfg.loss.content = 1.0
     cfg.train.lr = 3e-4
     cfg.train.warmup_steps = 100
