@@ -49,7 +49,8 @@ def test_dotted_overrides_parse_by_type():
 @pytest.mark.parametrize("spec, mods", [
     ("nope", []), ("tiny", ["zmp=sideways"]), ("tiny", ["model.latent_dim=2.5"]), ("tiny", ["nofield=1"]),
     ("tiny", ["model.bogus=1"]), ("tiny", ["noequals"]), ("tiny", ["model.num_heads=5"]),
-    ("tiny", ["loss.dyn=-1"]), ("tiny", ["loss.pos_beta=0"]), ("tiny", ["target.age_low=0.9"]), ("cycle+physics", ["target.bank_size=0"]),
+    ("tiny", ["loss.dyn=-1"]), ("tiny", ["loss.pos_beta=0"]), ("tiny", ["target.age_low=0.9"]),
+    ("cycle+physics", ["target.bank_size=0"]),
 ])
 def test_bad_configs_raise_input_errors_naming_the_field(spec, mods):
     with pytest.raises(ConfigError) as err:
