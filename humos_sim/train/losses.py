@@ -120,15 +120,18 @@ def geodesic_angle(r0: Tensor, r1: Tensor) -> Tensor:
     return torch.atan2(sin, cos)
 
 
+def rotation_loss(pred: Tensor, target: Tensor, codec: FeatureCodec) -> Tensor:
+    """L_rot: mean geodesic angle between the 6D rotations of two feature tensors (seed eq. 2)."""
+    rot_p, rot_t = codec.split(pred)[1], codec.split(target)[1]
+    return geodesic_angle(codec.rotation_6d_to_matrix(rot_t), codec.rotation_6d_to_matrix(rot_p)).mean()
+
+
 def cycle_loss(pred: Tensor, target: Tensor, codec: FeatureCodec,
                pos_beta: float = LossConfig.pos_beta) -> dict[str, Tensor]:
     """L_cycle = L_rot + L_pos between M̂_A→A and M_A (seed eq. 1-2; means, see module);
     L_pos is smooth L1 with β = ``pos_beta`` m (:attr:`LossConfig.pos_beta`)."""
-    root_p, rot_p = codec.split(pred)
-    root_t, rot_t = codec.split(target)
-    angle = geodesic_angle(codec.rotation_6d_to_matrix(rot_t), codec.rotation_6d_to_matrix(rot_p))
-    rot = angle.mean()
-    pos = F.smooth_l1_loss(root_p, root_t, beta=pos_beta)
+    rot = rotation_loss(pred, target, codec)
+    pos = F.smooth_l1_loss(codec.split(pred)[0], codec.split(target)[0], beta=pos_beta)
     return {"rot": rot, "pos": pos, "cycle": rot + pos}
 
 
@@ -161,7 +164,7 @@ def total_loss(out: CycleOutput, target: Tensor, codec: FeatureCodec, cfg: LossC
         terms["recon"] = cycle_loss(out.motion_rec.float(), target.float(), codec, cfg.pos_beta)["cycle"]
         total = total + cfg.recon * terms["recon"]
     if cfg.content > 0:
-        terms["content"] = cycle_loss(out.motion_ab.float(), target.float(), codec)["rot"]
+        terms["content"] = rotation_loss(out.motion_ab.float(), target.float(), codec)
         total = total + cfg.content * terms["content"]
     if cfg.needs_body:
         if bodies is None:
