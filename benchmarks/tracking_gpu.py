@@ -197,11 +197,15 @@ def tracking_rate(prepared: list, config, options, device: str, batches: int) ->
 
 
 def breakdown(reports: list, wall: float) -> str:
-    """Where the wall time of one ``track_prepared`` call went (s), from its batch reports."""
+    """Where the wall time of one ``track_prepared`` call went (s), from its batch reports: the
+    device's seconds (which overlap the host's), then the main thread's parts, which add up to
+    the wall time with the rest (mostly waiting for the worker's last evaluations)."""
+    device = sum(r.seconds + r.copy_seconds for r in reports)
     parts = {"build": sum(r.build_seconds for r in reports), "inputs": sum(r.input_seconds for r in reports),
-             "device": sum(r.seconds for r in reports), "outputs": sum(r.output_seconds for r in reports)}
-    parts["evaluate tail"] = wall - sum(parts.values())
-    return ", ".join(f"{k} {v:.2f}" for k, v in parts.items())
+             "launch": sum(r.launch_seconds for r in reports), "waiting on device": sum(r.wait_seconds for r in reports),
+             "outputs": sum(r.output_seconds for r in reports)}
+    parts["rest"] = wall - sum(parts.values())
+    return f"device {device:.2f} | host: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items())
 
 
 def cpu_rate(prepared: list, threads: int, nstep: int) -> float:
@@ -289,11 +293,12 @@ def main() -> int:
     ncontrol = rate_prepared[0].job.control.shape[1]
     nstep_pair = int(round(args.duration / dt))
     frames_pair = int(round(args.duration * rate_prepared[0].reference.fps)) + 1
-    io_pair = wb._bytes_per_world(nstep_pair, frames_pair, 2 * frames_pair, ncontrol, model.nq, model.nv,
-                                  model.nsensordata, False, "reduced")
-    cap = wb.plan_worlds(per_data + io_pair, 10**9, options, device)
+    io_pair, host_pair = wb._bytes_per_world(nstep_pair, frames_pair, 2 * frames_pair, ncontrol, model.nq, model.nv,
+                                             model.nsensordata, False, "reduced")
+    cap = wb.plan_worlds(per_data + io_pair, 10**9, options, device, host_pair)
     _line("memory per world", f"{per_data / 2**20:.2f} MiB MJWarp data+model, +{io_pair / 2**20:.2f} MiB "
-                              f"inputs/outputs of a {args.duration:g} s pair -> {cap} worlds per batch")
+                              f"inputs/outputs of a {args.duration:g} s pair, {host_pair / 2**20:.2f} MiB of "
+                              f"host buffers -> {cap} worlds per batch")
     mid = worlds[len(worlds) // 2]
     state = {"cpu": None, "cpu1": None}
 

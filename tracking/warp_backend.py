@@ -22,6 +22,9 @@ kernels before and after each ``mujoco_warp.step`` read a device step counter, a
 step's controls and reduce the step's results into device arrays (never per-step host
 traffic). On CUDA the loop is captured in a CUDA graph (``wp.ScopedCapture``) of
 ``WarpOptions.graph_steps`` steps and replayed. Results come back once per batch.
+Batches are pipelined through two host slots: batch k is enqueued (uploads, loop, output
+copies) before batch k - 1's outputs are read, so the host fills inputs and splits outputs
+while the device runs (``_Engine.launch`` / ``wait``).
 
 Two result forms:
 - ``WarpBackend.run(jobs)`` returns ``tracking.rollout.Trajectory`` objects (every step's state
@@ -43,12 +46,14 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 import warp as wp
 
 from humos_sim.errors import InputError
+from humos_sim.skeleton import NUM_JOINTS
 from tracking import warp_kernels as kernels
 from tracking.reduced import FramePlan, Reduced, evaluate_reduced_batch, frame_plan
 from tracking.rollout import BACKEND_CHOICES
@@ -65,10 +70,12 @@ _FILL_THREADS = 8
 _FILL_VALUES_PER_THREAD = 1 << 22
 # Engine arrays with a host buffer: the inputs ``_batch_inputs`` fills (qfrc only for jobs with
 # applied forces, the slots and reference only in reduced mode), the outputs read back.
+_INPUTS = ("control", "qpos_init", "qvel_init", "nsteps")
 _REDUCED_INPUTS = ("cum_slot", "frame_slot", "ref_qpos", "window")
 _REDUCED_OUTPUTS = ("window_mean", "frame_qpos", "joint_error", "relative_error", "hinge_error", "scalars", "diverged",
                     "touch")
 _FULL_OUTPUTS = ("states", "sensors")
+_MODEL_PREFIX = "model."  # host buffer names of the batched model fields
 
 
 def select_backend(name: str) -> str:
@@ -194,7 +201,13 @@ def _ncontrol_layout(model, ncontrol: int) -> tuple[int, int]:
 
 
 class _Engine:
-    """Device arrays, the batched model and the captured graph for batches of one model tree."""
+    """Device arrays, the batched model and the captured graph for batches of one model tree.
+
+    Two host slots (pinned on CUDA) take turns: while the device runs the batch launched from
+    one, the caller fills the next batch's inputs into the other (``staging``) and reads the
+    previous batch's outputs from it (``outputs``). Every copy and launch of a batch goes on the
+    device's one stream, so a batch's uploads wait for the previous batch's kernels.
+    """
 
     def __init__(self, template, fields: list[str], nworld: int, nstep: int, nframe: int, nslot: int,
                  ncontrol: int, nqfrc: int, mode: str, device: str, options: WarpOptions, plan_layout,
@@ -205,39 +218,18 @@ class _Engine:
         self.mode, self.device, self.options, self.max_speed = mode, device, options, max_speed
         self.nu, self.has_mocap = _ncontrol_layout(template, ncontrol)
         self.njoint = template.nv - 6
-        reduce, full = mode == "reduced", mode == "full"
+        self.has_qfrc = 1 if nqfrc else 0
+        reduce = mode == "reduced"
+        specs = _array_specs(nstep, nframe, nslot, ncontrol, template.nq, template.nv, template.nsensordata,
+                             bool(nqfrc), mode)
+        self.cuda = wp.get_device(device).is_cuda
         with wp.ScopedDevice(device):
             self.m = mjw.put_model(template, batch_sizes={f: nworld for f in fields})
             self.m.opt.warn_overflow = 0
             self.d = mjw.make_data(template, nworld=nworld, nconmax=options.nconmax, njmax=options.njmax)
-            z = wp.zeros
-            self.step = z(1, dtype=int)
-            self.nsteps = z(nworld, dtype=int)
-            self.control = z((nworld, nstep, ncontrol), dtype=float)
-            self.qfrc = z((nworld, nstep, template.nv) if nqfrc else (1, 1, 1), dtype=float)
-            self.has_qfrc = 1 if nqfrc else 0
-            self.qpos_init = z((nworld, template.nq), dtype=float)
-            self.diverged = z((nworld, 2), dtype=int)
-            self.touch = z((nworld, 2), dtype=int)
-            nacc = kernels.NACC_FIXED + self.njoint
-            self.acc = z((nworld, nacc) if reduce else (1, 1), dtype=wp.float64)
-            self.cum_slot = z((nworld, nstep + 1) if reduce else (1, 1), dtype=int)
-            self.frame_slot = z((nworld, nstep + 1) if reduce else (1, 1), dtype=int)
-            self.cum = z((nworld, nslot, nacc) if reduce else (1, 1, 1), dtype=wp.float64)
-            nwindow = max(1, nslot // 2)  # one window per frame
-            self.window = z((nworld, nwindow, 3) if reduce else (1, 1, 1), dtype=int)
-            self.window_mean = z((nworld, nwindow, nacc) if reduce else (1, 1, 1), dtype=wp.float64)
-            self.frame_qpos = z((nworld, nframe, template.nq) if reduce else (1, 1, 1), dtype=float)
-            self.frame_xpos = z((nworld, nframe, 22) if reduce else (1, 1, 1), dtype=wp.vec3)
-            self.ref_qpos = z((nworld, nframe, template.nq) if reduce else (1, 1, 1), dtype=float)
-            self.ref_xpos = z((nworld, nframe, 22) if reduce else (1, 1, 1), dtype=wp.vec3)
-            self.joint_error = z((nworld, nframe, 22) if reduce else (1, 1, 1), dtype=float)
-            self.relative_error = z((nworld, nframe, 22) if reduce else (1, 1, 1), dtype=float)
-            self.hinge_error = z((nworld, nframe, self.njoint) if reduce else (1, 1, 1), dtype=float)
-            self.scalars = z((nworld, nstep, _NSCALAR) if reduce else (1, 1, 1), dtype=float)
-            nstate = 1 + template.nq + template.nv
-            self.states = z((nworld, nstep, nstate) if full else (1, 1, 1), dtype=float)
-            self.sensors = z((nworld, nstep, template.nsensordata) if full else (1, 1, 1), dtype=float)
+            self.step = wp.zeros(1, dtype=int)
+            for name, (shape, dtype) in specs.items():
+                setattr(self, name, wp.zeros((nworld,) + shape, dtype=dtype))
             layout = plan_layout
             self.wrench_adr = int(layout.wrench_sensor.start) if reduce else 0
             self.assist_adr = (int(layout.assist_sensor.start)
@@ -246,31 +238,29 @@ class _Engine:
             self.touch_adr = wp.array(touch, dtype=int)
             ids = np.asarray(layout.body_ids, dtype=np.int32) if layout is not None else np.zeros(0, np.int32)
             self.body_ids = wp.array(ids, dtype=int)
-        # Host side of the per-batch inputs and outputs, allocated once per engine (pinned on
-        # CUDA: fast asynchronous copies, and no page faults of fresh GiB-sized buffers per batch).
-        pinned = wp.get_device(device).is_cuda
-        self._uploads = ("control",) + (("qfrc",) if nqfrc else ()) + (_REDUCED_INPUTS if reduce else ())
-        downloads = (_REDUCED_OUTPUTS if reduce else _FULL_OUTPUTS) if pinned else ()
-        self._host = {name: wp.empty(getattr(self, name).shape, dtype=getattr(self, name).dtype, device="cpu",
-                                     pinned=pinned)
-                      for name in self._uploads + downloads}
+            # per slot: device time from the first upload, to the end of the kernels, to the end of the copies
+            self._events = [[wp.Event(enable_timing=True) for _ in range(3)] if self.cuda else None
+                            for _ in range(2)]
+        self._uploads, self._downloads = _host_arrays(bool(nqfrc), mode)
+        arrays = {name: getattr(self, name) for name in self._uploads + self._downloads}
+        arrays.update({_MODEL_PREFIX + name: getattr(self.m, name) for name in fields}, overflow=self.d.overflow)
+        self._slots = [{name: wp.empty(a.shape, dtype=a.dtype, device="cpu", pinned=self.cuda)
+                        for name, a in arrays.items()} for _ in range(2)]
+        self._next = 0
         self.bytes_per_world = 0
         """Device bytes per world it was planned with (set by its builder, for BatchReport)."""
         self.graph = None
         self.warm = False
 
     def staging(self, name: str) -> np.ndarray:
-        """The host buffer that ``run`` uploads to device array ``name`` (fill it in place)."""
-        return self._host[name].numpy()
+        """The host buffer of the next ``launch`` for input ``name`` (an engine array, or
+        ``"model." + field`` for a batched model field): fill it in place."""
+        return self._slots[self._next][name].numpy()
 
-    def download(self, name: str) -> np.ndarray:
-        """Device array ``name`` on the host; valid until the next batch runs on this engine."""
-        source = getattr(self, name)
-        if name not in self._host:  # the warp CPU device: the array is host memory already
-            return source.numpy()
-        wp.copy(self._host[name], source)
-        wp.synchronize_device(self.device)
-        return self._host[name].numpy()
+    def outputs(self, launched: "_Launched") -> dict[str, np.ndarray]:
+        """The host copies of a waited-for batch's outputs, valid until the launch after the
+        next one (which reuses its slot)."""
+        return {name: self._slots[launched.slot][name].numpy() for name in self._downloads}
 
     # ---- one iteration of the loop (pre, step, post, advance) ----
     def _iteration(self) -> None:
@@ -294,56 +284,80 @@ class _Engine:
                            self.diverged, self.touch])
         wp.launch(kernels.advance, dim=1, inputs=[], outputs=[self.step])
 
-    def _reset(self, qpos0: np.ndarray, qvel0: np.ndarray) -> None:
+    def _reset(self) -> None:
+        """Every world at its uploaded initial state, nothing recorded yet (stream-ordered)."""
         import mujoco_warp as mjw  # noqa: PLC0415
 
         mjw.reset_data(self.m, self.d)
-        self.d.qpos.assign(qpos0)
-        self.d.qvel.assign(qvel0)
-        self.qpos_init.assign(qpos0)
+        wp.copy(self.d.qpos, self.qpos_init)
+        wp.copy(self.d.qvel, self.qvel_init)
         self.step.zero_()
         self.diverged.fill_(-1)
         self.touch.fill_(-1)
         self.acc.zero_()
+        self.d.overflow.zero_()
 
-    def run(self, batch: "_BatchInput") -> int:
-        """Simulate one batch (arrays sized for this engine); returns the fatal overflow bits."""
+    def launch(self, nstep: int) -> "_Launched":
+        """Enqueue one batch of at most ``nstep`` steps, its inputs filled into ``staging``:
+        uploads, simulation, reference kinematics and the copies of its outputs into its host
+        slot. Returns at once on CUDA (after compiling and capturing on the engine's first
+        batch); ``wait`` before reading ``outputs``."""
+        slot, self._next = self._next, 1 - self._next
+        host, events = self._slots[slot], self._events[slot]
+        iterations = nstep + 1 if self.mode == "reduced" else nstep  # +1: FK/sums at the last frame
         with wp.ScopedDevice(self.device):
+            t0 = time.perf_counter()
+            if events is not None:
+                wp.record_event(events[0])
             for name in self.fields:
-                target = getattr(self.m, name)
-                table = np.stack([np.asarray(getattr(mm, name), dtype=np.float64) for mm in batch.models])
-                rows = table[batch.model_index].reshape(target.shape + tuple(getattr(target.dtype, "_shape_", ())))
-                target.assign(rows.astype(np.float32))
+                wp.copy(getattr(self.m, name), host[_MODEL_PREFIX + name])
             for name in self._uploads:
-                wp.copy(getattr(self, name), self._host[name])
-            self.nsteps.assign(batch.nsteps)
-            self.d.overflow.zero_()
-            nstep = int(batch.nsteps.max())
-            iterations = nstep + 1 if self.mode == "reduced" else nstep  # +1: FK/sums at the last frame
-            if not self.warm:
-                self._reset(batch.qpos0, batch.qvel0)
-                self._iteration()  # compiles and loads every module before any capture
-                wp.synchronize_device()
-                self.warm = True
-            self._reset(batch.qpos0, batch.qvel0)
-            use_graph = self.options.cuda_graph and wp.get_device(self.device).is_cuda
-            if use_graph and self.graph is None:
-                with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
-                    for _ in range(self.options.graph_steps):
-                        self._iteration()
-                self.graph = capture.graph
+                wp.copy(getattr(self, name), host[name])
+            warmup = 0.0
+            use_graph = self.options.cuda_graph and self.cuda
+            if not self.warm or (use_graph and self.graph is None):
+                t_warm = time.perf_counter()
+                if not self.warm:
+                    self._reset()
+                    self._iteration()  # compiles and loads every module before any capture
+                    wp.synchronize_device()
+                    self.warm = True
+                if use_graph and self.graph is None:
+                    with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+                        for _ in range(self.options.graph_steps):
+                            self._iteration()
+                    self.graph = capture.graph
+                warmup = time.perf_counter() - t_warm
+            self._reset()
             replays, rest = divmod(iterations, self.options.graph_steps) if use_graph else (0, iterations)
             for _ in range(replays):
                 wp.capture_launch(self.graph)
             for _ in range(rest):  # launched one by one: cheaper than a whole graph past the end
                 self._iteration()
-            overflow = int(np.bitwise_or.reduce(self.d.overflow.numpy() & _OVERFLOW_FATAL))
             if self.mode == "reduced":
                 self._frame_errors()
                 wp.launch(kernels.window_means, dim=self.window_mean.shape, inputs=[self.cum, self.window],
                           outputs=[self.window_mean])
-            wp.synchronize_device()
-            return overflow
+            if events is not None:
+                wp.record_event(events[1])
+            for name in self._downloads + ("overflow",):
+                wp.copy(host[name], self.d.overflow if name == "overflow" else getattr(self, name))
+            if events is not None:
+                wp.record_event(events[2])
+        return _Launched(slot, warmup, time.perf_counter() - t0 - warmup)
+
+    def wait(self, launched: "_Launched") -> tuple[int, float, float]:
+        """Block until a launched batch's outputs are on the host: (its fatal overflow bits,
+        device seconds of its uploads and kernels, device seconds of its output copies). On
+        warp's CPU device ``launch`` ran it all; its seconds are the launch's."""
+        events = self._events[launched.slot]
+        seconds, copy_seconds = launched.host_seconds, 0.0
+        if events is not None:
+            wp.synchronize_event(events[2])
+            seconds = wp.get_event_elapsed_time(events[0], events[1], synchronize=False) / 1e3
+            copy_seconds = wp.get_event_elapsed_time(events[1], events[2], synchronize=False) / 1e3
+        overflow = int(np.bitwise_or.reduce(self._slots[launched.slot]["overflow"].numpy() & _OVERFLOW_FATAL))
+        return overflow, seconds, copy_seconds
 
     def _frame_errors(self) -> None:
         """Per-frame joint and hinge errors: MuJoCo positions of the SMPL bodies at every
@@ -363,6 +377,18 @@ class _Engine:
                   outputs=[self.joint_error, self.relative_error, self.hinge_error])
 
 
+@dataclasses.dataclass(frozen=True)
+class _Launched:
+    """A batch enqueued by ``_Engine.launch``."""
+
+    slot: int
+    """Its host slot (inputs read, outputs written)."""
+    warmup_seconds: float
+    """Host seconds compiling and capturing (the engine's first batch only)."""
+    host_seconds: float
+    """Host seconds enqueuing it (on warp's CPU device: running it)."""
+
+
 def _fill_rows(out: np.ndarray, values: np.ndarray) -> None:
     """out[:] = values (t, ...) cut or extended to out's rows by holding the last row."""
     n = min(out.shape[0], values.shape[0])
@@ -372,19 +398,45 @@ def _fill_rows(out: np.ndarray, values: np.ndarray) -> None:
 
 
 # ---- memory -----------------------------------------------------------------------------------
-def _bytes_per_world(nstep: int, nframe: int, nslot: int, ncontrol: int, nq: int, nv: int, nsensor: int,
-                     nqfrc: bool, mode: str) -> int:
-    """Device bytes one world's inputs and outputs take besides its MJWarp Data."""
+def _array_specs(nstep: int, nframe: int, nslot: int, ncontrol: int, nq: int, nv: int, nsensor: int,
+                 nqfrc: bool, mode: str) -> dict[str, tuple[tuple[int, ...], type]]:
+    """Per-world shape (the leading nworld axis left out) and dtype of each engine array besides
+    MJWarp's; an array that the mode (or a job without applied forces) does not use gets one
+    element per world."""
     njoint = nv - 6
-    total = 4 * nstep * ncontrol + (4 * nstep * nv if nqfrc else 0) + 4 * (nq + 8)
-    if mode == "reduced":
-        nacc = kernels.NACC_FIXED + njoint
-        frames = 2 * (nq + 66) + 2 * 22 + njoint  # qpos and xpos of sim and reference, errors
-        total += 8 * (nstep + 1) + 8 * nacc * (nslot + 1) + 4 * nframe * frames + 4 * nstep * _NSCALAR
-        total += (4 * 3 + 8 * nacc) * (nslot // 2)  # frame windows and their means
-    else:
-        total += 4 * nstep * (1 + nq + nv + nsensor)
-    return total
+    nacc = kernels.NACC_FIXED + njoint
+    nwindow = max(1, nslot // 2)  # one window per frame
+    always = {"nsteps": ((), int), "control": ((nstep, ncontrol), float), "qfrc": ((nstep, nv), float),
+              "qpos_init": ((nq,), float), "qvel_init": ((nv,), float), "diverged": ((2,), int),
+              "touch": ((2,), int)}
+    reduced = {"acc": ((nacc,), wp.float64), "cum_slot": ((nstep + 1,), int), "frame_slot": ((nstep + 1,), int),
+               "cum": ((nslot, nacc), wp.float64), "window": ((nwindow, 3), int),
+               "window_mean": ((nwindow, nacc), wp.float64), "frame_qpos": ((nframe, nq), float),
+               "frame_xpos": ((nframe, NUM_JOINTS), wp.vec3), "ref_qpos": ((nframe, nq), float),
+               "ref_xpos": ((nframe, NUM_JOINTS), wp.vec3), "joint_error": ((nframe, NUM_JOINTS), float),
+               "relative_error": ((nframe, NUM_JOINTS), float), "hinge_error": ((nframe, njoint), float),
+               "scalars": ((nstep, _NSCALAR), float)}
+    full = {"states": ((nstep, 1 + nq + nv), float), "sensors": ((nstep, nsensor), float)}
+    unused = ({"qfrc"} if not nqfrc else set()) | (set(full) if mode == "reduced" else set(reduced))
+    return {name: ((1,) * len(shape) if name in unused else shape, dtype)
+            for name, (shape, dtype) in {**always, **reduced, **full}.items()}
+
+
+def _host_arrays(nqfrc: bool, mode: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(uploaded, downloaded) engine arrays: those with a host buffer in each slot."""
+    reduce = mode == "reduced"
+    uploads = _INPUTS + (("qfrc",) if nqfrc else ()) + (_REDUCED_INPUTS if reduce else ())
+    return uploads, (_REDUCED_OUTPUTS if reduce else _FULL_OUTPUTS)
+
+
+def _bytes_per_world(nstep: int, nframe: int, nslot: int, ncontrol: int, nq: int, nv: int, nsensor: int,
+                     nqfrc: bool, mode: str) -> tuple[int, int]:
+    """(device, host) bytes one world's inputs and outputs take besides its MJWarp Data and
+    model rows: the engine arrays, and their host buffers in the engine's two slots."""
+    specs = _array_specs(nstep, nframe, nslot, ncontrol, nq, nv, nsensor, nqfrc, mode)
+    size = {name: math.prod(shape) * wp.types.type_size_in_bytes(dtype) for name, (shape, dtype) in specs.items()}
+    uploads, downloads = _host_arrays(nqfrc, mode)
+    return sum(size.values()), 2 * sum(size[name] for name in uploads + downloads)
 
 
 _DATA_BYTES: dict[tuple, int] = {}
@@ -430,15 +482,34 @@ def _capacity(obj) -> int:
     return total
 
 
-def plan_worlds(per_world_bytes: int, njobs: int, options: WarpOptions, device: str) -> int:
-    """Worlds per batch: all jobs if they fit, else what the free device memory allows."""
+def _host_available_bytes() -> int:
+    """Host memory available for new allocations (Linux MemAvailable, else free pages)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def plan_worlds(per_world_bytes: int, njobs: int, options: WarpOptions, device: str, host_bytes: int = 0) -> int:
+    """Worlds per batch: all jobs if they fit, else what the free device memory allows and the
+    available host memory (``host_bytes`` per world: the host buffers) allows."""
     dev = wp.get_device(device)
     cap = options.max_worlds or (njobs if dev.is_cuda else min(njobs, 4096))
+    limits = []
     if dev.is_cuda:
         wp.synchronize_device(device)
-        fit = int(options.memory_fraction * dev.free_memory // max(per_world_bytes, 1))
+        limits.append(("device", per_world_bytes, dev.free_memory))
+    if host_bytes:
+        limits.append(("host", host_bytes, _host_available_bytes()))
+    for where, need, free in limits:
+        fit = int(options.memory_fraction * free // max(need, 1))
         if fit < 1:
-            raise InputError(f"one world needs {per_world_bytes / 2**20:.1f} MiB, more than {device} has free")
+            raise InputError(f"one world needs {need / 2**20:.1f} MiB of {where} memory, more than the "
+                             f"{free / 2**20:.1f} MiB free")
         cap = min(cap, fit)
     return max(1, min(cap, njobs))
 
@@ -446,23 +517,33 @@ def plan_worlds(per_world_bytes: int, njobs: int, options: WarpOptions, device: 
 # ---- the backend -------------------------------------------------------------------------------
 @dataclasses.dataclass
 class BatchReport:
-    """What one batch did (for benchmarks and logs)."""
+    """What one batch did (for benchmarks and logs). Batches overlap: the host fills a batch's
+    inputs and reads the previous batch's outputs while the device runs it, so the device and
+    host seconds of a call add up to more than its wall time."""
 
     nworld: int
     njobs: int
     nstep: int
     seconds: float
-    """Wall time of the device loop (uploads, simulation, reference kinematics; synchronised)."""
+    """Device seconds of its uploads, simulation and reference kinematics (CUDA events; warp's
+    CPU device: the host seconds of running them). The engine's first batch includes its
+    compilation run."""
     bytes_per_world: int
     buffer_doublings: int
     build_seconds: float = 0.0
-    """Building the engine (batched model, data, device and host buffers) for this batch; 0
-    when a previous batch's or call's engine was reused."""
+    """Building the engine (batched model, data, device and host buffers) and compiling and
+    capturing its loop, on its first batch; 0 when a previous batch's or call's engine was reused."""
     input_seconds: float = 0.0
-    """Filling the batch's host input buffers (``_batch_inputs``)."""
+    """Host seconds filling the batch's host input buffers (``_batch_inputs``)."""
+    launch_seconds: float = 0.0
+    """Host seconds enqueuing it (on warp's CPU device: running it)."""
+    copy_seconds: float = 0.0
+    """Device seconds copying its outputs to the host."""
+    wait_seconds: float = 0.0
+    """Host seconds blocked waiting for it to finish on the device."""
     output_seconds: float = 0.0
-    """Reading the results back and splitting them per job (the caller's work on the yielded
-    batch is included when it runs inline)."""
+    """Host seconds reading its results and splitting them per job (the caller's work on the
+    yielded batch is included when it runs inline)."""
 
 
 class WarpBackend:
@@ -497,8 +578,8 @@ class WarpBackend:
         from tracking.rollout import Trajectory  # noqa: PLC0415
 
         out = [None] * len(jobs)
-        for idx, engine in self._batches(jobs, None, "full", progress):
-            states, sensors = engine.download("states"), engine.download("sensors")
+        for idx, outputs in self._batches(jobs, None, "full", progress):
+            states, sensors = outputs["states"], outputs["sensors"]
             for w, i in enumerate(idx):
                 job = jobs[i]
                 state = np.zeros((job.nstep, job.state0.size))
@@ -519,14 +600,12 @@ class WarpBackend:
                      progress: Callable[[int], None] | None = None):
         """Yield (job indices, their ``Reduced``) per batch and per ``FramePlan.shape_key``
         within it, in pieces of at most ``_YIELD_WORLDS`` jobs (a caller evaluating on a thread
-        starts on the first while the next are copied out); the next batch is simulated only
-        when the caller asks for it (so the caller may evaluate meanwhile). The arrays are
-        copies: the engine's buffers are reused by the next batch."""
-        for idx, engine in self._batches(jobs, plans, "reduced", progress):
-            window_mean, frame_qpos = engine.download("window_mean"), engine.download("frame_qpos")
-            errors = [engine.download(name) for name in ("joint_error", "relative_error", "hinge_error")]
-            scalars = engine.download("scalars")
-            diverged, touch = engine.download("diverged"), engine.download("touch")
+        starts on the first while the next are copied out). The device runs the next batch
+        meanwhile (``_batches``). The arrays are copies: the engine's buffers are reused."""
+        for idx, outputs in self._batches(jobs, plans, "reduced", progress):
+            window_mean, frame_qpos, scalars = outputs["window_mean"], outputs["frame_qpos"], outputs["scalars"]
+            errors = [outputs[name] for name in ("joint_error", "relative_error", "hinge_error")]
+            diverged, touch = outputs["diverged"], outputs["touch"]
             groups: dict[tuple, list[int]] = {}
             for w, i in enumerate(idx):
                 groups.setdefault(plans[i].shape_key, []).append(w)
@@ -550,9 +629,10 @@ class WarpBackend:
 
     # ---- batching ----
     def _batches(self, jobs, plans, mode, progress):
-        """Yield (job indices, engine after the run) batch by batch."""
-        import time  # noqa: PLC0415
-
+        """Yield (job indices, ``_Engine.outputs``) batch by batch, pipelined: batch k is
+        launched before batch k - 1 is yielded, so the device runs it while the caller reads
+        k - 1's outputs and the next inputs are filled. The outputs are valid until the
+        generator is resumed."""
         groups: dict[tuple, list[int]] = {}
         tree_keys: dict[int, tuple] = {}
         for i, job in enumerate(jobs):
@@ -579,36 +659,39 @@ class WarpBackend:
                 build = 0.0
                 if engine is None:
                     t0 = time.perf_counter()
-                    per_world = (data_bytes_per_world(template, options, self.device)
-                                 + _bytes_per_world(nstep_max, nframe, nslot, ncontrol, template.nq, template.nv,
-                                                    template.nsensordata, qfrc, mode))
-                    nworld = plan_worlds(per_world, len(members), options, self.device)
+                    io_bytes, host_bytes = _bytes_per_world(nstep_max, nframe, nslot, ncontrol, template.nq,
+                                                            template.nv, template.nsensordata, qfrc, mode)
+                    per_world = data_bytes_per_world(template, options, self.device) + io_bytes
+                    nworld = plan_worlds(per_world, len(members), options, self.device, host_bytes)
                     engine = _Engine(template, fields, nworld, nstep_max, nframe, nslot, ncontrol, int(qfrc), mode,
                                      self.device, options, layout, self.max_speed)
                     engine.bytes_per_world = per_world
                     build = time.perf_counter() - t0
-                done, overflowed = [], False
-                for start in range(0, len(members), engine.nworld):
-                    idx = members[start:start + engine.nworld]
-                    t0 = time.perf_counter()
-                    batch = _batch_inputs(jobs, plans, idx, engine)
-                    t1 = time.perf_counter()
-                    overflow = engine.run(batch)
-                    t2 = time.perf_counter()
-                    if overflow:
-                        overflowed = True
-                        break
-                    report = BatchReport(engine.nworld, len(idx), int(batch.nsteps.max()), t2 - t1,
-                                         engine.bytes_per_world, doubling, build, t1 - t0)
-                    self.reports.append(report)
-                    build = 0.0
-                    done.extend(idx)
-                    t3 = time.perf_counter()
-                    yield idx, engine
-                    report.output_seconds = time.perf_counter() - t3
-                    if progress is not None:
-                        progress(len(idx))
-                if not overflowed:
+                done, flight = [], None
+                try:
+                    for start in range(0, len(members), engine.nworld):
+                        idx = members[start:start + engine.nworld]
+                        t0 = time.perf_counter()
+                        nstep = _batch_inputs(jobs, plans, idx, engine)
+                        input_seconds = time.perf_counter() - t0
+                        launched = engine.launch(nstep)
+                        report = BatchReport(engine.nworld, len(idx), nstep, 0.0, engine.bytes_per_world,
+                                             doubling, build + launched.warmup_seconds, input_seconds,
+                                             launched.host_seconds)
+                        build = 0.0
+                        previous, flight = flight, (idx, launched, report)
+                        if previous is not None:
+                            if not (yield from self._deliver(engine, *previous, progress)):
+                                break
+                            done.extend(previous[0])
+                    else:
+                        previous, flight = flight, None
+                        if previous is not None and (yield from self._deliver(engine, *previous, progress)):
+                            done.extend(previous[0])
+                finally:
+                    if flight is not None:  # an overflow, or the caller stopped: let it finish first
+                        engine.wait(flight[1])
+                if len(done) == len(members):
                     self._engine_cache = (key, engine)
                     break
                 engine = None  # releases the overflowed engine before the larger one is planned
@@ -618,45 +701,42 @@ class WarpBackend:
                 raise RuntimeError(f"MuJoCo Warp contact/constraint buffers overflowed even at nconmax="
                                    f"{options.nconmax // 2}, njmax={options.njmax // 2} per world")
 
-
-@dataclasses.dataclass(eq=False)
-class _BatchInput:
-    """Host arrays of one batch, laid out for its engine (float32, nworld worlds)."""
-
-    models: list
-    """The batch's distinct MjModels."""
-    model_index: np.ndarray
-    """(nworld,) index into ``models`` of each world."""
-    qpos0: np.ndarray
-    qvel0: np.ndarray
-    control: np.ndarray
-    """(engine nstep, nworld, ncontrol) float32, a view of the engine's host buffer (as are
-    ``qfrc``, ``cum_slot``, ``frame_slot`` and ``ref_qpos``): valid until the next batch."""
-    qfrc: np.ndarray | None
-    nsteps: np.ndarray
-    """(nworld,) int32 steps of each world's job (0 for padding worlds)."""
-    cum_slot: np.ndarray | None = None
-    frame_slot: np.ndarray | None = None
-    ref_qpos: np.ndarray | None = None
-    """(nworld, engine nframe, nq) float32 reference configuration at each distinct frame step."""
-    window: np.ndarray | None = None
-    """(nworld, engine frames, 3) int32 per frame window: sum slots of its edges, step count."""
+    def _deliver(self, engine: _Engine, idx: list[int], launched: _Launched, report: BatchReport, progress):
+        """Wait for a launched batch; yield its outputs unless its buffers overflowed. Returns
+        whether it was yielded."""
+        t0 = time.perf_counter()
+        overflow, report.seconds, report.copy_seconds = engine.wait(launched)
+        report.wait_seconds = time.perf_counter() - t0
+        if overflow:
+            return False
+        self.reports.append(report)
+        t0 = time.perf_counter()
+        yield idx, engine.outputs(launched)
+        report.output_seconds = time.perf_counter() - t0
+        if progress is not None:
+            progress(len(idx))
+        return True
 
 
-def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
-    """The batch of jobs ``idx``, padded to the engine's worlds with copies of its first job."""
+def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> int:
+    """Fill the engine's staging slot with the batch of jobs ``idx``, padded to the engine's
+    worlds with copies of its first job (float32; padding worlds record nothing). Returns the
+    steps of its longest job."""
     nworld = engine.nworld
     padded = idx + [idx[0]] * (nworld - len(idx))
     distinct: dict[int, int] = {}
     for i in padded:
         distinct.setdefault(id(jobs[i].model), len(distinct))
     models = list({id(jobs[i].model): jobs[i].model for i in padded}.values())
+    model_index = np.array([distinct[id(jobs[i].model)] for i in padded])
+    for name in engine.fields:  # each world's identity rows of the batched model
+        rows = engine.staging(_MODEL_PREFIX + name)
+        table = np.stack([np.asarray(getattr(m, name), dtype=np.float64) for m in models])
+        rows[...] = table[model_index].reshape(rows.shape)
     template = jobs[idx[0]].model
     nq, nv = template.nq, template.nv
     control = engine.staging("control")
-    qfrc = None
-    if getattr(jobs[idx[0]], "qfrc_applied", None) is not None:
-        qfrc = engine.staging("qfrc")
+    qfrc = engine.staging("qfrc") if getattr(jobs[idx[0]], "qfrc_applied", None) is not None else None
 
     def fill(worlds: range) -> None:
         for w in worlds:
@@ -674,34 +754,33 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> _BatchInput:
     else:
         fill(range(nworld))
     state0 = np.stack([jobs[i].state0 for i in padded])
-    nsteps = np.array([jobs[i].nstep for i in padded], dtype=np.int32)
-    nsteps[len(idx):] = 0  # padding worlds record nothing
-    batch = _BatchInput(models=models, model_index=np.array([distinct[id(jobs[i].model)] for i in padded]),
-                        qpos0=state0[:, 1:1 + nq].astype(np.float32),
-                        qvel0=state0[:, 1 + nq:1 + nq + nv].astype(np.float32),
-                        control=control, qfrc=qfrc, nsteps=nsteps)
-    if plans is None:
-        return batch
-    batch.cum_slot, batch.frame_slot = engine.staging("cum_slot"), engine.staging("frame_slot")
-    batch.cum_slot.fill(-1)
-    batch.frame_slot.fill(-1)
-    batch.ref_qpos = engine.staging("ref_qpos")
-    batch.ref_qpos.fill(0.0)
-    batch.ref_qpos[:, :, 3] = 1.0  # unit quaternions in unused rows
-    batch.window = engine.staging("window")
-    batch.window.fill(0)
+    engine.staging("qpos_init")[:] = state0[:, 1:1 + nq]
+    engine.staging("qvel_init")[:] = state0[:, 1 + nq:1 + nq + nv]
+    nsteps = engine.staging("nsteps")
+    nsteps[:len(idx)] = [jobs[i].nstep for i in idx]
+    nsteps[len(idx):] = 0
+    if plans is not None:
+        _fill_plans(plans, idx, jobs, engine)
+    return int(nsteps.max())
+
+
+def _fill_plans(plans, idx: list[int], jobs, engine: _Engine) -> None:
+    """The reduced-mode inputs of the staging slot: sum and frame slots, reference frames, windows."""
+    cum_slot, frame_slot = engine.staging("cum_slot"), engine.staging("frame_slot")
+    ref_qpos, window = engine.staging("ref_qpos"), engine.staging("window")
+    cum_slot.fill(-1)
+    frame_slot.fill(-1)
+    ref_qpos.fill(0.0)
+    ref_qpos[:, :, 3] = 1.0  # unit quaternions in unused rows
+    window.fill(0)
     for w, i in enumerate(idx):
         plan = plans[i]
         if plan.nstep != jobs[i].nstep:
             raise InputError(f"frame plan {i}: nstep {plan.nstep} differs from its job's {jobs[i].nstep}")
-        nunique = plan.unique_steps.shape[0]
-        batch.ref_qpos[w, plan.frame_index] = plan.ref_qpos
-        batch.cum_slot[w, plan.edges] = np.arange(plan.edges.shape[0])
-        batch.frame_slot[w, plan.unique_steps] = np.arange(nunique)
-        batch.window[w, :plan.window.shape[0]] = plan.window
-    return batch
-
-
+        ref_qpos[w, plan.frame_index] = plan.ref_qpos
+        cum_slot[w, plan.edges] = np.arange(plan.edges.shape[0])
+        frame_slot[w, plan.unique_steps] = np.arange(plan.unique_steps.shape[0])
+        window[w, :plan.window.shape[0]] = plan.window
 
 
 # ---- entry points ------------------------------------------------------------------------------

@@ -179,6 +179,28 @@ def test_batch_split_gives_same_results(runs):
     assert wb.data_bytes_per_world(jobs[0].model, backend.options, "cpu") > 0
 
 
+def test_pipelined_batches_reuse_slots_and_rerun_overflows(runs):
+    """Three one-world batches go through the engine's two host slots (the third reuses the
+    first's). With contact buffers of 4 per world, the falling job (first here) overflows while
+    the next batch is in flight; the batches rerun with doubled buffers. Every job's outcome is
+    still that of the fixture's single batch."""
+    config = runs["config"]
+    order = [2, 0, 1]
+    jobs, plans = [runs["jobs"][i] for i in order], [runs["plans"][i] for i in order]
+    small = wb.WarpOptions(device="cpu", max_worlds=1, nconmax=4, njmax=16)
+    for options in (dataclasses.replace(small, nconmax=64, njmax=256), small):
+        backend = wb.WarpBackend(options, max_speed=config.max_speed)
+        out = backend.run_reduced(jobs, plans)
+        assert sorted(r.njobs for r in backend.reports) == [1, 1, 1]
+        for k, (a, i) in enumerate(zip(out, order)):
+            b = runs["reduced"][i]
+            tol = 1e-4 if i == 2 else 1e-6  # float32 in batches of another size; the jump diverges
+            assert np.allclose(a.frame_qpos, b.frame_qpos, atol=tol), k
+            assert np.array_equal(a.diverged_step, b.diverged_step)
+            assert np.array_equal(a.first_touch_step, b.first_touch_step)
+    assert [r.buffer_doublings for r in backend.reports] == [2, 2, 2]
+
+
 def test_engine_reused_across_calls(runs):
     """A second call with the same jobs reuses the engine (device arrays, host buffers) and
     gives the same outcome; jobs of another shape get a new engine."""
