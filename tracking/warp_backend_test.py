@@ -201,6 +201,32 @@ def test_pipelined_batches_reuse_slots_and_rerun_overflows(runs):
     assert [r.buffer_doublings for r in backend.reports] == [2, 2, 2]
 
 
+def test_batch_is_launched_before_the_previous_one_is_read(runs, monkeypatch):
+    """The pipeline's order: batch k is enqueued before batch k - 1 is waited for and
+    delivered, and the slots alternate, so the device never waits on the host between batches
+    and a slot is refilled only after the batch that used it was waited for."""
+    config, jobs, plans = runs["config"], runs["jobs"], runs["plans"]
+    log = []
+    launch, wait = wb._Engine.launch, wb._Engine.wait
+
+    def logged_launch(engine, nstep):
+        launched = launch(engine, nstep)
+        log.append(("launch", launched.slot))
+        return launched
+
+    def logged_wait(engine, launched):
+        log.append(("wait", launched.slot))
+        return wait(engine, launched)
+
+    monkeypatch.setattr(wb._Engine, "launch", logged_launch)
+    monkeypatch.setattr(wb._Engine, "wait", logged_wait)
+    backend = wb.WarpBackend(wb.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
+    for idx, _ in backend.iter_reduced(jobs, plans):
+        log.append(("read", idx[0]))
+    assert log == [("launch", 0), ("launch", 1), ("wait", 0), ("read", 0), ("launch", 0), ("wait", 1),
+                   ("read", 1), ("wait", 0), ("read", 2)]
+
+
 def test_engine_reused_across_calls(runs):
     """A second call with the same jobs reuses the engine (device arrays, host buffers) and
     gives the same outcome; jobs of another shape get a new engine."""
