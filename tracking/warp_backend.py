@@ -106,7 +106,7 @@ class WarpOptions:
     """Most worlds in one batch; None: as many as device memory allows (CPU device: 4096)."""
     memory_fraction: float = 0.85
     """Share of the device's free memory one batch may take (the rest is headroom for warp's
-    allocator and the CUDA graph)."""
+    allocator and the CUDA graph), and of the host's available memory its host buffers may."""
     nconmax: int = 64
     """Contacts allocated per world (a pool of nconmax x nworld shared by all worlds). Standing
     on both feet makes 16 floor contacts (4 per foot box); a body lying flat ~50."""
