@@ -2,7 +2,9 @@
 
 Methods (seed §4.2): ``simple`` copies the source rotations and translation onto the target
 body; ``simple-g`` then grounds the sequence on the target body (lowest vertex on the floor);
-``humos`` / ``humos:CKPT`` retargets with a trained c-VAE. Every item gets the five
+``humos`` / ``humos:CKPT`` retargets with a trained c-VAE; ``source`` is the reference row: the
+source motion unchanged on its own source body (the target identity is ignored), i.e. what the
+metrics say of the captured motion itself. Every item gets the five
 kinematic metrics, the cross-check statistics and, when ``simulate`` is on, the simulation
 metrics (assisted and unassisted PD tracking).
 
@@ -25,7 +27,7 @@ import numpy as np
 from humos_sim.constants import LEARNING_FPS
 from humos_sim.errors import InputError
 
-BASELINES = ("simple", "simple-g")
+BASELINES = ("simple", "simple-g", "source")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,7 +37,7 @@ class EvalConfig:
     identities: tuple[str, ...]
     """Target identity specs (presets, key=value, JSON files)."""
     methods: tuple[str, ...] = ("simple", "simple-g")
-    """``simple``, ``simple-g``, ``humos`` (shipped checkpoint) or ``humos:PATH``."""
+    """``simple``, ``simple-g``, ``source``, ``humos`` (shipped checkpoint) or ``humos:PATH``."""
     source_identity: str = "adult-male"
     """Identity of motions that carry none (DeepMimic clips carry their fitted body)."""
     max_seconds: float | None = None
@@ -52,7 +54,8 @@ class EvalConfig:
             raise InputError("--identities: expected at least one identity spec")
         for m in self.methods:
             if m not in BASELINES and m != "humos" and not m.startswith("humos:"):
-                raise InputError(f"--methods: unknown method {m!r}; expected simple, simple-g, humos or humos:CKPT")
+                raise InputError(f"--methods: unknown method {m!r}; expected simple, simple-g, source, humos or "
+                                 "humos:CKPT")
         k, n = self.shard
         if not (n >= 1 and 0 <= k < n):
             raise InputError(f"--shard: expected K/N with 0 <= K < N, got {k}/{n}")
@@ -130,7 +133,7 @@ class _Retargeter:
     def __call__(self, method: str, motion, source, target_body):
         from humos_sim.data.preprocess import ground  # noqa: PLC0415
 
-        if method == "simple":
+        if method in ("simple", "source"):
             return motion
         if method == "simple-g":
             return ground(motion, target_body)
@@ -212,7 +215,7 @@ def run_evaluation(config: EvalConfig, out: str | Path, progress: bool = True) -
     retargeter = _Retargeter()
     for method in config.methods:  # a missing or broken checkpoint stops the run before any item
         retargeter.load(method)
-    motions = {}
+    motions, source_rows = {}, {}
     for motion_spec, identity_spec, method in tqdm(pending, desc="evaluate", disable=not progress):
         row = {"key": item_key(motion_spec, identity_spec, method, digests[method]), "motion": motion_spec,
                "identity": identity_spec, "method": method}
@@ -225,10 +228,16 @@ def run_evaluation(config: EvalConfig, out: str | Path, progress: bool = True) -
                 motions[motion_spec] = m
             identity = Identity.parse(identity_spec)
             row["identity"] = identity.label
-            body = load_body(identity)
             motion = motions[motion_spec]
-            retargeted = retargeter(method, motion, motion.source_identity or source, body)
-            row.update(evaluate_item(body, retargeted, config.simulate))
+            if method == "source":  # one evaluation per motion, whatever the target
+                if motion_spec not in source_rows:
+                    body = load_body(motion.source_identity or source)
+                    source_rows[motion_spec] = evaluate_item(body, motion, config.simulate)
+                row.update(source_rows[motion_spec])
+            else:
+                body = load_body(identity)
+                retargeted = retargeter(method, motion, motion.source_identity or source, body)
+                row.update(evaluate_item(body, retargeted, config.simulate))
             row["status"], row["failure_reason"] = "ok", ""
         except (InputError, ValueError, RuntimeError, FloatingPointError) as exc:  # this item only
             row["status"] = "failed"

@@ -85,3 +85,23 @@ def test_changed_settings_do_not_reuse_rows(tmp_path, adult_male_body):
     longer = EvalConfig(**{**CONFIG.__dict__, "max_seconds": 1.2})
     rows = run_evaluation(longer, tmp_path, progress=False)
     assert len(rows) == 4 and len(read_items(tmp_path)) == 8  # re-evaluated, tables only the new plan
+
+
+def test_source_rows_are_the_motion_on_its_own_body(tmp_path, adult_male_body):
+    """``source`` evaluates the unchanged motion on the source body it carries (DeepMimic: the
+    fitted phenotype), not on the target: its row is the direct evaluation there, and differs
+    from ``simple`` (the same motion on the target body)."""
+    from humos_sim.body import load_body
+    from humos_sim.constants import LEARNING_FPS
+    from humos_sim.data import load_motion
+    from humos_sim.data.preprocess import resample
+
+    config = EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), methods=("simple", "source"),
+                        max_seconds=0.8, simulate=False)
+    rows = {r["method"]: r for r in run_evaluation(config, tmp_path, progress=False)}
+    motion = resample(load_motion("deepmimic:walk"), LEARNING_FPS)
+    n = int(0.8 * motion.fps) + 1
+    motion = motion.replace(root_translation=motion.root_translation[:n], rotations=motion.rotations[:n])
+    direct = runner.kinematic_metrics(load_body(motion.source_identity), motion)
+    assert all(rows["source"][k] == pytest.approx(direct[k]) for k in METRIC_KEYS)
+    assert any(rows["source"][k] != pytest.approx(rows["simple"][k]) for k in METRIC_KEYS)
