@@ -227,6 +227,35 @@ def test_batch_is_launched_before_the_previous_one_is_read(runs, monkeypatch):
                    ("read", 1), ("wait", 0), ("read", 2)]
 
 
+def test_slots_hold_while_the_device_lags(runs, monkeypatch):
+    """A device that runs each batch as late as it may (when it is waited for, not when it is
+    launched; on CUDA it runs somewhere in between, on warp's CPU device at the launch) reads
+    inputs and writes outputs through the same slots unharmed: the host never refills a slot
+    that a batch in flight still reads, nor reads one that a batch in flight writes."""
+    config, jobs, plans = runs["config"], runs["jobs"], runs["plans"]
+    launch, wait = wb._Engine.launch, wb._Engine.wait
+    pending = {}
+
+    def late_launch(engine, nstep):
+        slot, engine._next = engine._next, 1 - engine._next
+        pending[slot] = nstep
+        return wb._Launched(slot, 0.0, 0.0)
+
+    def late_wait(engine, launched):
+        after, engine._next = engine._next, launched.slot
+        ran = launch(engine, pending.pop(launched.slot))
+        engine._next = after
+        return wait(engine, ran)
+
+    monkeypatch.setattr(wb._Engine, "launch", late_launch)
+    monkeypatch.setattr(wb._Engine, "wait", late_wait)
+    backend = wb.WarpBackend(wb.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
+    for a, b in zip(backend.run_reduced(jobs, plans), runs["reduced"]):
+        assert np.allclose(a.frame_qpos, b.frame_qpos, atol=1e-4)
+        assert np.allclose(a.step_scalars, b.step_scalars, rtol=1e-3, atol=1e-3)
+        assert np.array_equal(a.diverged_step, b.diverged_step)
+
+
 def test_engine_reused_across_calls(runs):
     """A second call with the same jobs reuses the engine (device arrays, host buffers) and
     gives the same outcome; jobs of another shape get a new engine."""
