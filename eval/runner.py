@@ -133,7 +133,7 @@ class _Retargeter:
     def __call__(self, method: str, motion, source, target_body):
         from humos_sim.data.preprocess import ground  # noqa: PLC0415
 
-        if method in ("simple", "source"):
+        if method == "simple":
             return motion
         if method == "simple-g":
             return ground(motion, target_body)
