@@ -158,7 +158,7 @@ def crosscheck_stats(body, motion, sim_cop=None, sim_error=None) -> dict[str, fl
 
 
 SIM_KEYS = ("success", "time_to_fall_s", "mpjpe_mm", "mpjpe_root_relative_mm", "residual_force_mean_n",
-            "residual_force_pct_bw", "residual_torque_mean_nm", "torque_rms_nm")
+            "residual_force_pct_bw", "residual_torque_mean_nm", "floor_support_pct_bw", "torque_rms_nm")
 
 
 def simulation_metrics(body, motion) -> tuple[dict, np.ndarray, np.ndarray]:

@@ -19,6 +19,7 @@ KINEMATIC_COLUMNS = [  # (key, header, better)
 SIM_COLUMNS = [
     ("sim_unassisted_success", "success unassisted (%)"), ("sim_unassisted_time_to_fall_s", "time to fall (s)"),
     ("sim_assisted_mpjpe_mm", "MPJPE assisted (mm)"), ("sim_assisted_residual_force_pct_bw", "residual force (% BW)"),
+    ("sim_assisted_floor_support_pct_bw", "floor support assisted (% BW)"),
 ]
 CROSSCHECK_COLUMNS = [
     ("cc_zmp_vs_inverse_dynamics_mm_median", "‖A−B‖ median (mm)"),

@@ -199,23 +199,26 @@ def _stats(values: np.ndarray) -> tuple[float, float]:
 
 def clip_metrics(ref, layout, dt: float, fail_step, reason: str, joint_error: np.ndarray, rel_error: np.ndarray,
                  frames: np.ndarray, force_stats: tuple[float, float], torque_stats: tuple[float, float],
-                 effort: tuple[float, float, float]) -> ClipMetrics:
+                 effort: tuple[float, float, float], floor_force: np.ndarray) -> ClipMetrics:
     """Per-clip figures from per-frame errors and the residual/effort statistics (both backends).
 
-    ``effort``: (RMS hinge torque, mean |torque|, mean total |power|) over the tracked steps.
+    ``effort``: (RMS hinge torque, mean |torque|, mean total |power|) over the tracked steps;
+    ``floor_force``: (F, 3) window-mean floor force per reference frame (N).
     """
     tracked = frames.any()
     mpjpe = 1e3 * float(joint_error[frames].mean()) if tracked else float("nan")
     relative = 1e3 * float(rel_error[frames].mean()) if tracked else float("nan")
+    support = float(floor_force[frames, 2].mean()) if tracked else float("nan")
     return clip_metrics_from(ref.duration, layout, dt, fail_step, reason, mpjpe, relative, int(frames.sum()),
-                             force_stats, torque_stats, effort)
+                             force_stats, torque_stats, effort, support)
 
 
 def clip_metrics_from(duration: float, layout, dt: float, fail_step, reason: str, mpjpe_mm: float,
                       relative_mm: float, frames_evaluated: int, force_stats: tuple[float, float],
-                      torque_stats: tuple[float, float], effort: tuple[float, float, float]) -> ClipMetrics:
-    """``clip_metrics`` from the error means over the tracked frames (computed by the caller,
-    e.g. for a whole batch at once)."""
+                      torque_stats: tuple[float, float], effort: tuple[float, float, float],
+                      floor_support_n: float) -> ClipMetrics:
+    """``clip_metrics`` from the means over the tracked frames (computed by the caller, e.g. for
+    a whole batch at once); ``floor_support_n``: the mean vertical floor force there (N)."""
     weight = layout.mass * GRAVITY
     (f_mean, f_p95), (t_mean, t_p95) = force_stats, torque_stats
     return ClipMetrics(
@@ -226,7 +229,7 @@ def clip_metrics_from(duration: float, layout, dt: float, fail_step, reason: str
         residual_force_pct_bw=100 * f_mean / weight, residual_force_p95_pct_bw=100 * f_p95 / weight,
         residual_torque_mean_nm=t_mean, residual_torque_p95_nm=t_p95,
         residual_torque_pct_bwh=100 * t_mean / (weight * layout.height),
-        torque_rms_nm=effort[0], torque_abs_mean_nm=effort[1], power_abs_mean_w=effort[2],
+        floor_support_pct_bw=100 * floor_support_n / weight, torque_rms_nm=effort[0], torque_abs_mean_nm=effort[1], power_abs_mean_w=effort[2],
         body_mass_kg=layout.mass, frames_evaluated=frames_evaluated,
     )
 
@@ -286,7 +289,7 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
     effort = ((float(np.sqrt(np.mean(tau_ok**2))), float(np.abs(tau_ok).mean()),
                float(np.abs(tau_ok * qvel[:end, 6:]).sum(1).mean())) if end else (float("nan"),) * 3)
     metrics = clip_metrics(ref, layout, dt, fail_step, reason, joint_error, rel_error, frames,
-                           (f_mean, f_p95), (t_mean, t_p95), effort)
+                           (f_mean, f_p95), (t_mean, t_p95), effort, mean_force)
     return TrackResult(motion=prepared.motion_name, identity=prepared.identity.to_dict(),
                        identity_label=prepared.identity.label, config={**config.to_dict(), "backend": backend},
                        metrics=metrics, arrays=arrays)
@@ -315,7 +318,7 @@ def failed_result(prepared, config: TrackConfig, reason: str, backend: str = "mu
         success=False, failure_reason=reason, time_to_fall_s=0.0, duration_s=ref.duration,
         mpjpe_mm=nan, mpjpe_root_relative_mm=nan, residual_force_mean_n=nan, residual_force_p95_n=nan,
         residual_force_pct_bw=nan, residual_force_p95_pct_bw=nan, residual_torque_mean_nm=nan,
-        residual_torque_p95_nm=nan, residual_torque_pct_bwh=nan, torque_rms_nm=nan,
+        residual_torque_p95_nm=nan, residual_torque_pct_bwh=nan, floor_support_pct_bw=nan, torque_rms_nm=nan,
         torque_abs_mean_nm=nan, power_abs_mean_w=nan, body_mass_kg=prepared.layout.mass, frames_evaluated=0,
     )
     return TrackResult(motion=prepared.motion_name, identity=prepared.identity.to_dict(),

@@ -189,6 +189,8 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
         mpjpe = 1e3 * np.where(frames[..., None], joint_error, 0.0).sum(axis=(1, 2)) / count
         relative = 1e3 * np.where(frames[..., None], rel_error, 0.0).sum(axis=(1, 2)) / count
     means = reduced.window_means
+    with np.errstate(invalid="ignore", divide="ignore"):
+        support = np.where(frames, means[..., 2], 0.0).sum(axis=1) / np.where(nframes > 0, nframes, np.nan)
     weight = np.array([p.layout.mass * GRAVITY for p in prepared])
     min_fz = np.repeat(config.min_support_fraction * weight, steps.shape[1])
     cop = tm.center_of_pressure(means[..., 0:3].reshape(-1, 3), means[..., 3:6].reshape(-1, 3), min_fz)
@@ -225,7 +227,7 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
                                        float(relative[k]), int(nframes[k]),
                                        (float(means_per_step[k, 3]), float(p95[k, 0])),
                                        (float(means_per_step[k, 4]), float(p95[k, 1])),
-                                       tuple(float(v) for v in effort[k]))
+                                       tuple(float(v) for v in effort[k]), float(support[k]))
         arrays = {
             "frame_times": refs[k].frame_times, "qpos": reduced.frame_qpos[k], "ref_qpos": refs[k].qpos[steps[k]],
             "joint_error_m": joint_error[k], "hinge_error_rad": reduced.hinge_error[k],

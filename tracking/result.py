@@ -52,6 +52,10 @@ class ClipMetrics:
     """95th percentile of it (N m)."""
     residual_torque_pct_bwh: float
     """Mean assisting torque as % of body weight x height (m g h)."""
+    floor_support_pct_bw: float
+    """Mean vertical floor force on the body over the reference frames (their window means), as
+    % of body weight: ~100 when the legs carry the body; well below it, assisted, when the
+    assist holds the body up (the reference's feet above the floor)."""
     torque_rms_nm: float
     """Root mean square of all hinge actuator torques over the steps (N m)."""
     torque_abs_mean_nm: float
@@ -151,7 +155,8 @@ class TrackResult:
         if meta.get("format") != FORMAT:
             raise InputError(f"track result {str(path)!r}: field 'format': expected {FORMAT!r}")
         fields = {f.name for f in dataclasses.fields(ClipMetrics)}
-        metrics = ClipMetrics(**{k: (float("nan") if meta[k] is None and k != "time_to_fall_s" else meta[k])
+        # a field missing from an older file reads as NaN
+        metrics = ClipMetrics(**{k: (float("nan") if meta.get(k) is None and k != "time_to_fall_s" else meta[k])
                                  for k in fields})
         return cls(motion=meta["motion"], identity=meta["identity"], identity_label=meta["identity_label"],
                    config=meta["config"], metrics=metrics, arrays=arrays)

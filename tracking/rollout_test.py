@@ -58,6 +58,11 @@ def test_standing_unassisted_5s(rest):
     assert m.residual_force_mean_n == 0.0
     support = result.arrays["ground_force"][5:, 2]  # after settling: the floor carries the weight
     assert np.abs(support / (m.body_mass_kg * 9.81) - 1).max() < 0.1
+    # so does the metric (over the evaluated frames, settling included): a static body's mean
+    # floor force is its weight
+    evaluated = result.arrays["ground_force"][:m.frames_evaluated, 2]
+    assert m.floor_support_pct_bw == pytest.approx(100 * evaluated.mean() / (m.body_mass_kg * 9.81))
+    assert abs(m.floor_support_pct_bw - 100) < 5
 
 
 def test_pathological_item_fails_cleanly(walk, rest):

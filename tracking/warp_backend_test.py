@@ -116,7 +116,7 @@ def test_reduced_equals_full_evaluation(runs):
         b = rd.evaluate_reduced(p, r, config)
         assert a.metrics.failure_reason == b.metrics.failure_reason
         for name in ("mpjpe_mm", "residual_force_mean_n", "residual_force_p95_n", "residual_torque_mean_nm",
-                     "torque_rms_nm", "torque_abs_mean_nm", "power_abs_mean_w"):
+                     "floor_support_pct_bw", "torque_rms_nm", "torque_abs_mean_nm", "power_abs_mean_w"):
             x, y = getattr(a.metrics, name), getattr(b.metrics, name)
             assert abs(x - y) <= 1e-4 * abs(x) + 1e-6, name
         end = np.inf if a.metrics.time_to_fall_s is None else a.metrics.time_to_fall_s
