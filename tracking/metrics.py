@@ -229,7 +229,8 @@ def clip_metrics_from(duration: float, layout, dt: float, fail_step, reason: str
         residual_force_pct_bw=100 * f_mean / weight, residual_force_p95_pct_bw=100 * f_p95 / weight,
         residual_torque_mean_nm=t_mean, residual_torque_p95_nm=t_p95,
         residual_torque_pct_bwh=100 * t_mean / (weight * layout.height),
-        floor_support_pct_bw=100 * floor_support_n / weight, torque_rms_nm=effort[0], torque_abs_mean_nm=effort[1], power_abs_mean_w=effort[2],
+        floor_support_pct_bw=100 * floor_support_n / weight,
+        torque_rms_nm=effort[0], torque_abs_mean_nm=effort[1], power_abs_mean_w=effort[2],
         body_mass_kg=layout.mass, frames_evaluated=frames_evaluated,
     )
 

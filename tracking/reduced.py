@@ -184,13 +184,13 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
 
     frames = steps < end[:, None]
     nframes = frames.sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        count = np.where(nframes > 0, nframes * joint_error.shape[2], np.nan)
-        mpjpe = 1e3 * np.where(frames[..., None], joint_error, 0.0).sum(axis=(1, 2)) / count
-        relative = 1e3 * np.where(frames[..., None], rel_error, 0.0).sum(axis=(1, 2)) / count
     means = reduced.window_means
     with np.errstate(invalid="ignore", divide="ignore"):
-        support = np.where(frames, means[..., 2], 0.0).sum(axis=1) / np.where(nframes > 0, nframes, np.nan)
+        tracked_frames = np.where(nframes > 0, nframes, np.nan)
+        count = tracked_frames * joint_error.shape[2]
+        mpjpe = 1e3 * np.where(frames[..., None], joint_error, 0.0).sum(axis=(1, 2)) / count
+        relative = 1e3 * np.where(frames[..., None], rel_error, 0.0).sum(axis=(1, 2)) / count
+        support = np.where(frames, means[..., 2], 0.0).sum(axis=1) / tracked_frames
     weight = np.array([p.layout.mass * GRAVITY for p in prepared])
     min_fz = np.repeat(config.min_support_fraction * weight, steps.shape[1])
     cop = tm.center_of_pressure(means[..., 0:3].reshape(-1, 3), means[..., 3:6].reshape(-1, 3), min_fz)

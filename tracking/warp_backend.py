@@ -724,11 +724,9 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> int:
     steps of its longest job."""
     nworld = engine.nworld
     padded = idx + [idx[0]] * (nworld - len(idx))
-    distinct: dict[int, int] = {}
-    for i in padded:
-        distinct.setdefault(id(jobs[i].model), len(distinct))
-    models = list({id(jobs[i].model): jobs[i].model for i in padded}.values())
-    model_index = np.array([distinct[id(jobs[i].model)] for i in padded])
+    models = list({id(jobs[i].model): jobs[i].model for i in padded}.values())  # distinct, in order
+    index = {id(m): k for k, m in enumerate(models)}
+    model_index = np.array([index[id(jobs[i].model)] for i in padded])
     for name in engine.fields:  # each world's identity rows of the batched model
         rows = engine.staging(_MODEL_PREFIX + name)
         table = np.stack([np.asarray(getattr(m, name), dtype=np.float64) for m in models])
