@@ -302,12 +302,19 @@ def test_gpu_parity(adult_male_body, assist):
     prepared = [_prepare(clip, b, *build_model(b, config), config) for b in bodies]
     jobs = [p.job for p in prepared]
     cpu = MujocoBackend().run(jobs)
+    plans = [rd.frame_plan(p, config) for p in prepared]
     backend = wb.WarpBackend(wb.WarpOptions(device="cuda:0"), max_speed=config.max_speed)
-    reduced = backend.run_reduced(jobs, [rd.frame_plan(p, config) for p in prepared])
-    for p, c, r in zip(prepared, cpu, reduced):
+    reduced = backend.run_reduced(jobs, plans)
+    # one world per batch: two batches pipelined through both pinned slots, the second
+    # launched before the first is read
+    split = wb.WarpBackend(wb.WarpOptions(device="cuda:0", max_worlds=1), max_speed=config.max_speed)
+    for p, c, r, s in zip(prepared, cpu, reduced, split.run_reduced(jobs, plans)):
         ec = evaluate(p, c, config).metrics
         eg = rd.evaluate_reduced(p, r, config).metrics
-        assert eg.success == ec.success
+        es = rd.evaluate_reduced(p, s, config).metrics
+        assert eg.success == ec.success == es.success
         if ec.time_to_fall_s is not None:
             assert abs(eg.time_to_fall_s - ec.time_to_fall_s) < 0.25
         assert abs(eg.mpjpe_mm - ec.mpjpe_mm) < 2.0
+        assert abs(es.mpjpe_mm - eg.mpjpe_mm) < 0.5  # float32, another batch size
+    assert [r.nworld for r in split.reports] == [1, 1]
