@@ -340,8 +340,9 @@ class _Engine:
                           outputs=[self.window_mean])
             if events is not None:
                 wp.record_event(events[1])
-            for name in self._downloads + ("overflow",):
-                wp.copy(host[name], self.d.overflow if name == "overflow" else getattr(self, name))
+            for name in self._downloads:
+                wp.copy(host[name], getattr(self, name))
+            wp.copy(host["overflow"], self.d.overflow)
             if events is not None:
                 wp.record_event(events[2])
         return _Launched(slot, warmup, time.perf_counter() - t0 - warmup)

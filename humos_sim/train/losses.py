@@ -120,18 +120,23 @@ def geodesic_angle(r0: Tensor, r1: Tensor) -> Tensor:
     return torch.atan2(sin, cos)
 
 
+def _mean_angle(rot_p: Tensor, rot_t: Tensor, codec: FeatureCodec) -> Tensor:
+    """Mean geodesic angle between two sets of 6D rotations."""
+    return geodesic_angle(codec.rotation_6d_to_matrix(rot_t), codec.rotation_6d_to_matrix(rot_p)).mean()
+
+
 def rotation_loss(pred: Tensor, target: Tensor, codec: FeatureCodec) -> Tensor:
     """L_rot: mean geodesic angle between the 6D rotations of two feature tensors (seed eq. 2)."""
-    rot_p, rot_t = codec.split(pred)[1], codec.split(target)[1]
-    return geodesic_angle(codec.rotation_6d_to_matrix(rot_t), codec.rotation_6d_to_matrix(rot_p)).mean()
+    return _mean_angle(codec.split(pred)[1], codec.split(target)[1], codec)
 
 
 def cycle_loss(pred: Tensor, target: Tensor, codec: FeatureCodec,
                pos_beta: float = LossConfig.pos_beta) -> dict[str, Tensor]:
     """L_cycle = L_rot + L_pos between M̂_A→A and M_A (seed eq. 1-2; means, see module);
     L_pos is smooth L1 with β = ``pos_beta`` m (:attr:`LossConfig.pos_beta`)."""
-    rot = rotation_loss(pred, target, codec)
-    pos = F.smooth_l1_loss(codec.split(pred)[0], codec.split(target)[0], beta=pos_beta)
+    (root_p, rot_p), (root_t, rot_t) = codec.split(pred), codec.split(target)
+    rot = _mean_angle(rot_p, rot_t, codec)
+    pos = F.smooth_l1_loss(root_p, root_t, beta=pos_beta)
     return {"rot": rot, "pos": pos, "cycle": rot + pos}
 
 
