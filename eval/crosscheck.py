@@ -176,14 +176,17 @@ def crosscheck(body, motion, model=None, sim_cop: np.ndarray | None = None,
                       fps=motion.fps, footprints=footprints)
 
 
-def simulated_cop(body, motion, assist: bool = False) -> tuple[np.ndarray, np.ndarray, object]:
-    """C: PD-track ``motion`` with ``body``'s humanoid (``tracking``) and return the simulated
-    CoP per frame (T, 2), the mean joint position error per frame (T,) in m, and the
-    ``TrackResult``. Frames after a fall or without ground support are NaN / excluded later."""
+def simulated_cop(body, motion, assist: bool = False, assist_vertical_timeconst: float | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, object]:
+    """C: PD-track ``motion`` with ``body``'s humanoid (``tracking``; the assist's vertical time
+    constant as ``TrackConfig``'s) and return the simulated CoP per frame (T, 2), the mean joint
+    position error per frame (T,) in m, and the ``TrackResult``. Frames after a fall or without
+    ground support are NaN / excluded later."""
     from tracking import TrackConfig, track  # noqa: PLC0415
 
     # the CPU backend explicitly: evaluation figures must not depend on the host's GPU
-    result = track([(motion, body.identity)], TrackConfig(assist=assist), backend="mujoco")[0]
+    config = TrackConfig(assist=assist, assist_vertical_timeconst=assist_vertical_timeconst)
+    result = track([(motion, body.identity)], config, backend="mujoco")[0]
     cop = np.asarray(result.arrays["cop"], dtype=np.float64)
     error = np.asarray(result.arrays["joint_error_m"], dtype=np.float64).mean(-1)
     if len(cop) != motion.num_frames:

@@ -44,6 +44,9 @@ class EvalConfig:
     """Truncate each source motion to this duration (s); None keeps it whole."""
     simulate: bool = True
     """Run PD tracking (assisted and unassisted) for the simulation metrics."""
+    assist_vertical_timeconst: float | None = None
+    """Assisted tracking: time constant (s) of the assist's vertical axis
+    (``tracking.TrackConfig.assist_vertical_timeconst``); None keeps the stiff default."""
     shard: tuple[int, int] = (0, 1)
     """(index, count): this process evaluates the items with position % count == index."""
 
@@ -61,6 +64,9 @@ class EvalConfig:
             raise InputError(f"--shard: expected K/N with 0 <= K < N, got {k}/{n}")
         if self.max_seconds is not None and not self.max_seconds > 0:
             raise InputError(f"--max-seconds: expected a positive number, got {self.max_seconds}")
+        if self.assist_vertical_timeconst is not None and not self.assist_vertical_timeconst > 0:
+            raise InputError("--assist-vertical-timeconst: expected a time constant > 0 s, got "
+                             f"{self.assist_vertical_timeconst}")
         return self
 
 
@@ -84,8 +90,10 @@ def config_digest(config: EvalConfig, method: str) -> str:
     settings or another checkpoint does not reuse old rows."""
     import hashlib  # noqa: PLC0415
 
-    payload = json.dumps([config.source_identity, config.max_seconds, config.simulate,
-                          _method_fingerprint(method)])
+    settings = [config.source_identity, config.max_seconds, config.simulate, _method_fingerprint(method)]
+    if config.assist_vertical_timeconst is not None:  # unset: the digests of runs made before it
+        settings.append(config.assist_vertical_timeconst)
+    payload = json.dumps(settings)
     return hashlib.sha256(payload.encode()).hexdigest()[:12]
 
 
@@ -161,15 +169,18 @@ SIM_KEYS = ("success", "time_to_fall_s", "mpjpe_mm", "mpjpe_root_relative_mm", "
             "residual_force_pct_bw", "residual_torque_mean_nm", "floor_support_pct_bw", "torque_rms_nm")
 
 
-def simulation_metrics(body, motion) -> tuple[dict, np.ndarray, np.ndarray]:
-    """Tracking metrics unassisted and assisted (``sim_unassisted_*``, ``sim_assisted_*``), and the
-    unassisted simulated CoP and tracking error per frame (for the cross-check's C)."""
+def simulation_metrics(body, motion, assist_vertical_timeconst: float | None = None
+                       ) -> tuple[dict, np.ndarray, np.ndarray]:
+    """Tracking metrics unassisted and assisted (``sim_unassisted_*``, ``sim_assisted_*``; the
+    assist's vertical time constant as ``EvalConfig``'s), and the unassisted simulated CoP and
+    tracking error per frame (for the cross-check's C)."""
     from eval.crosscheck import simulated_cop  # noqa: PLC0415
 
     row = {}
     cop = error = None
     for assist in (False, True):
-        c, e, result = simulated_cop(body, motion, assist=assist)
+        c, e, result = simulated_cop(body, motion, assist=assist,
+                                     assist_vertical_timeconst=assist_vertical_timeconst if assist else None)
         if not assist:
             cop, error = c, e
         metrics = result.metrics.to_dict()
@@ -179,11 +190,11 @@ def simulation_metrics(body, motion) -> tuple[dict, np.ndarray, np.ndarray]:
     return row, cop, error
 
 
-def evaluate_item(body, motion, simulate: bool) -> dict:
+def evaluate_item(body, motion, config: EvalConfig) -> dict:
     row = dict(kinematic_metrics(body, motion))
     sim_cop = sim_error = None
-    if simulate:
-        sim, sim_cop, sim_error = simulation_metrics(body, motion)
+    if config.simulate:
+        sim, sim_cop, sim_error = simulation_metrics(body, motion, config.assist_vertical_timeconst)
         row.update(sim)
     row.update(crosscheck_stats(body, motion, sim_cop, sim_error))
     return row
@@ -232,12 +243,12 @@ def run_evaluation(config: EvalConfig, out: str | Path, progress: bool = True) -
             if method == "source":  # one evaluation per motion, whatever the target
                 if motion_spec not in source_rows:
                     body = load_body(motion.source_identity or source)
-                    source_rows[motion_spec] = evaluate_item(body, motion, config.simulate)
+                    source_rows[motion_spec] = evaluate_item(body, motion, config)
                 row.update(source_rows[motion_spec])
             else:
                 body = load_body(identity)
                 retargeted = retargeter(method, motion, motion.source_identity or source, body)
-                row.update(evaluate_item(body, retargeted, config.simulate))
+                row.update(evaluate_item(body, retargeted, config))
             row["status"], row["failure_reason"] = "ok", ""
         except (InputError, ValueError, RuntimeError, FloatingPointError) as exc:  # this item only
             row["status"] = "failed"

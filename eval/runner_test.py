@@ -61,6 +61,8 @@ def test_bad_config_names_the_field():
         EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), methods=("copy",)).validate()
     with pytest.raises(InputError, match="shard"):
         EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), shard=(2, 2)).validate()
+    with pytest.raises(InputError, match="assist-vertical-timeconst"):
+        EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), assist_vertical_timeconst=-1.0).validate()
 
 
 def test_failed_item_is_recorded_and_the_batch_continues(tmp_path, monkeypatch, adult_male_body):
@@ -85,6 +87,21 @@ def test_changed_settings_do_not_reuse_rows(tmp_path, adult_male_body):
     longer = EvalConfig(**{**CONFIG.__dict__, "max_seconds": 1.2})
     rows = run_evaluation(longer, tmp_path, progress=False)
     assert len(rows) == 4 and len(read_items(tmp_path)) == 8  # re-evaluated, tables only the new plan
+
+
+def test_assisted_rows_use_the_vertical_time_constant(tmp_path, adult_male_body):
+    """``assist_vertical_timeconst`` reaches the assisted tracking (the soft axis lets the floor
+    carry more of the weight) and keys the rows apart; unset, the digest is that of the runs
+    made before the option existed."""
+    stiff_config = EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), methods=("simple",),
+                              max_seconds=1.0)
+    soft_config = EvalConfig(**{**stiff_config.__dict__, "assist_vertical_timeconst": 0.2})
+    assert runner.config_digest(stiff_config, "simple") == "b66c3adf39e5"  # as computed before the option
+    stiff, = run_evaluation(stiff_config, tmp_path, progress=False)
+    soft, = run_evaluation(soft_config, tmp_path, progress=False)
+    assert stiff["key"] != soft["key"] and len(read_items(tmp_path)) == 2
+    assert soft["sim_assisted_floor_support_pct_bw"] > stiff["sim_assisted_floor_support_pct_bw"] + 30
+    assert soft["sim_unassisted_mpjpe_mm"] == stiff["sim_unassisted_mpjpe_mm"]  # unassisted: unchanged
 
 
 def test_source_rows_are_the_motion_on_its_own_body(tmp_path, adult_male_body):

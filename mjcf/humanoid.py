@@ -249,7 +249,9 @@ def _add_assist_actuators(spec, body, options: HumanoidOptions) -> None:
     import mujoco  # noqa: PLC0415
 
     timeconst, dampratio = options.assist_solref
-    omega = 1.0 / timeconst
+    omega = np.full(len(ASSIST_AXES), 1.0 / timeconst)
+    if options.assist_vertical_timeconst is not None:
+        omega[ASSIST_AXES.index("z")] = 1.0 / options.assist_vertical_timeconst
     inertia = np.diag(_rest_inertia_about_com(body))
     scale = [body.total_mass] * 3 + list(inertia)
     for k, axis in enumerate(ASSIST_AXES):
@@ -257,7 +259,7 @@ def _add_assist_actuators(spec, body, options: HumanoidOptions) -> None:
         gear[k] = 1.0
         act = spec.add_actuator(name=f"root_assist_{axis}", target="pelvis_site", refsite="root_target_site",
                                 trntype=mujoco.mjtTrn.mjTRN_SITE, gear=gear)
-        act.set_to_position(kp=scale[k] * omega**2, kv=2.0 * dampratio * scale[k] * omega)
+        act.set_to_position(kp=scale[k] * omega[k]**2, kv=2.0 * dampratio * scale[k] * omega[k])
         spec.add_sensor(name=f"root_assist_{axis}", type=mujoco.mjtSensor.mjSENS_ACTUATORFRC,
                         objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=f"root_assist_{axis}")
 

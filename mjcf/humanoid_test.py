@@ -96,6 +96,22 @@ def test_assist_weld_and_options(adult_male_body):
     assert model.neq == 1 and model.nmocap == 1
     with pytest.raises(InputError, match="timestep"):
         HumanoidOptions(timestep=-1).validate()
+    with pytest.raises(InputError, match="assist_vertical_timeconst.*weld"):
+        HumanoidOptions(mocap_root=True, assist_vertical_timeconst=0.2).validate()
+
+
+def test_soft_vertical_assist_gains(adult_male_body):
+    """Actuated assist, vertical time constant 0.2 s: kp = m / 0.2^2 and kv = 2 m / 0.2 on z, the
+    other axes keep assist_solref's 0.02 s."""
+    options = HumanoidOptions(mocap_root=True, assist_mode="actuators", assist_vertical_timeconst=0.2)
+    _, model = compile_humanoid(adult_male_body, options.validate())
+    mass = adult_male_body.total_mass
+    kp = {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i): model.actuator_gainprm[i, 0]
+          for i in range(model.nu)}
+    assert kp["root_assist_z"] == pytest.approx(mass / 0.2**2, rel=1e-9)
+    assert kp["root_assist_x"] == kp["root_assist_y"] == pytest.approx(mass / 0.02**2, rel=1e-9)
+    z = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, "root_assist_z")
+    assert -model.actuator_biasprm[z, 2] == pytest.approx(2 * mass / 0.2, rel=1e-9)
 
 
 def test_mujoco_warp_accepts_model(adult_male_body):

@@ -36,6 +36,12 @@ class HumanoidOptions:
     """Spring-damper (timeconst s, dampratio) of the root assist: the weld's solref, or for
     assist_mode="actuators" kp = m w^2, kv = 2 dampratio m w with w = 1 / timeconst (m: body mass
     for translation, the rest inertia about the CoM per axis for rotation)."""
+    assist_vertical_timeconst: float | None = None
+    """assist_mode="actuators" only: time constant (s) of the translation along the target's z
+    (the pelvis's up axis: vertical when upright), None for assist_solref's. A soft one (e.g.
+    0.2 s: 1 % of the default stiffness) lets the floor carry the weight wherever the
+    reference's feet float a little above it, so the residual measures the help needed to stay
+    on the reference rather than how far its feet float."""
     assist_mode: str = "weld"
     """How the mocap root target pulls the pelvis: "weld" (equality "root_assist") or "actuators"
     (six position actuators "root_assist_<x|y|z|rx|ry|rz>" on a site transmission pelvis_site ->
@@ -59,6 +65,13 @@ class HumanoidOptions:
             raise InputError(f"option 'assist_solref': expected (timeconst > 0, dampratio > 0), got {self.assist_solref!r}")
         if self.assist_mode not in ASSIST_MODES:
             raise InputError(f"option 'assist_mode': expected one of {ASSIST_MODES}, got {self.assist_mode!r}")
+        if self.assist_vertical_timeconst is not None:
+            if not self.assist_vertical_timeconst > 0:
+                raise InputError("option 'assist_vertical_timeconst': expected None or a time constant > 0 s, "
+                                 f"got {self.assist_vertical_timeconst!r}")
+            if self.assist_mode != "actuators":
+                raise InputError("option 'assist_vertical_timeconst': needs assist_mode 'actuators' (a weld "
+                                 f"has one stiffness for all axes), got assist_mode {self.assist_mode!r}")
         if self.timestep > 0.01:
             raise InputError(f"option 'timestep': expected <= 0.01 s for stable PD tracking, got {self.timestep}")
         return self

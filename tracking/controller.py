@@ -50,6 +50,10 @@ class TrackConfig:
     """Multiplier of the SMPLSim PD gains (mjcf.options.HumanoidOptions.gain_scale)."""
     assist_solref: tuple[float, float] = (0.02, 1.0)
     """(time constant s, damping ratio) of the root assist (HumanoidOptions.assist_solref)."""
+    assist_vertical_timeconst: float | None = None
+    """Time constant (s) of the assist's vertical axis, None for assist_solref's
+    (HumanoidOptions.assist_vertical_timeconst: soft, the floor rather than the assist carries
+    the weight where the reference's feet float)."""
     fall_error_m: float = FALL_ERROR_M
     """A frame whose mean joint position error exceeds this (m) is a fall (UHC / PHC)."""
     support_height_m: float = 0.03
@@ -80,6 +84,7 @@ class TrackConfig:
         """The humanoid this configuration tracks with (tracking sensors always on)."""
         return HumanoidOptions(timestep=self.timestep, gain_scale=self.gain_scale, mocap_root=self.assist,
                                assist_mode="actuators", assist_solref=tuple(self.assist_solref),
+                               assist_vertical_timeconst=self.assist_vertical_timeconst,
                                tracking_sensors=True)
 
     def to_dict(self) -> dict:

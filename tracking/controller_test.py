@@ -140,6 +140,8 @@ def test_config_validation():
         TrackConfig(timestep=0.0).validate()
     with pytest.raises(InputError, match="assist_solref"):
         TrackConfig(assist_solref=(0.0, 1.0)).validate()
+    with pytest.raises(InputError, match="assist_vertical_timeconst"):
+        TrackConfig(assist_vertical_timeconst=0.0).validate()
     with pytest.raises(InputError, match="nthread"):
         TrackConfig(nthread=-1).validate()
     assert TrackConfig().validate().humanoid_options().tracking_sensors

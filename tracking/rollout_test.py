@@ -48,6 +48,20 @@ def test_assisted_walk(adult_male_body, walk):
     assert support.any() and np.array_equal(np.isfinite(result.arrays["cop"][:, 0]), support)
 
 
+def test_soft_vertical_assist_lets_the_floor_carry_the_weight(walk):
+    """The walk's feet float above the floor in most frames (the reference is grounded by its
+    lowest frame): the stiff default assist holds the body up (floor ~25 % of body weight,
+    measured), a soft vertical axis (0.2 s) lets it down onto its feet (~104 %, measured)."""
+    stiff, soft = (Tracker(TrackConfig(assist=True, assist_vertical_timeconst=t)).track([(walk, IDENTITY)])[0]
+                   for t in (None, 0.2))
+    assert stiff.metrics.success and soft.metrics.success
+    assert stiff.metrics.floor_support_pct_bw < 50.0
+    assert 85.0 < soft.metrics.floor_support_pct_bw < 115.0
+    vertical = {r.config["assist_vertical_timeconst"]: np.abs(r.arrays["residual_force"][:, 2]).mean()
+                for r in (stiff, soft)}
+    assert vertical[0.2] < 0.5 * vertical[None]
+
+
 def test_standing_unassisted_5s(rest):
     """A static reference (rest pose held 5 s) is balanced by the contacts alone."""
     tracker = Tracker(TrackConfig())

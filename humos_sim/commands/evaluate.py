@@ -13,6 +13,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--source-identity", default="adult-male", help="identity of motions that carry none")
     parser.add_argument("--max-seconds", type=float, default=None, help="truncate motions to this duration")
     parser.add_argument("--no-sim", action="store_true", help="skip PD tracking")
+    parser.add_argument("--assist-vertical-timeconst", type=float, default=None, metavar="S",
+                        help="assisted tracking: time constant (s) of the assist's vertical axis (default: "
+                             "stiff, as the other axes); a soft one, e.g. 0.2, lets the floor carry the weight")
     parser.add_argument("--shard", default="0/1", help="K/N: evaluate every N-th item starting at K")
     parser.add_argument("--no-report", action="store_true", help="skip report.html")
 
@@ -44,6 +47,7 @@ def run(args) -> int:
     config = EvalConfig(motions=split_specs(args.motions), identities=split_specs(args.identities),
                         methods=split_specs(args.methods), source_identity=args.source_identity,
                         max_seconds=args.max_seconds, simulate=not args.no_sim,
+                        assist_vertical_timeconst=args.assist_vertical_timeconst,
                         shard=parse_shard(args.shard)).validate()
     run_evaluation(config, args.out)
     print((Path(args.out) / "tables.md").read_text())

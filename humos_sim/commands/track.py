@@ -32,6 +32,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--gain-scale", type=float, default=1.0, help="multiplier of the PD gains")
     parser.add_argument("--assist-timeconst", type=float, default=0.02,
                         help="time constant (s) of the root assist spring-damper")
+    parser.add_argument("--assist-vertical-timeconst", type=float, default=None, metavar="S",
+                        help="time constant (s) of the assist's vertical axis (default: --assist-timeconst); "
+                             "a soft one, e.g. 0.2, lets the floor carry the weight")
 
 
 def _stem(index: int, name: str) -> str:
@@ -58,7 +61,8 @@ def run(args) -> int:
     identity = Identity.parse(args.identity)
     motions = [repeat_cycles(load_motion(m), args.cycles) for m in args.motions]
     config = TrackConfig(assist=args.assist, feedforward=args.feedforward, gain_scale=args.gain_scale,
-                         assist_solref=(args.assist_timeconst, 1.0), nthread=args.threads)
+                         assist_solref=(args.assist_timeconst, 1.0),
+                         assist_vertical_timeconst=args.assist_vertical_timeconst, nthread=args.threads)
     tracker = Tracker(config, backend=args.backend)
     out = Path(args.out)
     with tqdm(total=len(motions), desc="tracking", unit="motion", disable=None) as bar:

@@ -21,6 +21,7 @@ def test_track_json_and_files(tmp_path, capsys, adult_male_body):
     assert json.loads((out / "track.json").read_text()) == summary
     result = TrackResult.load(out / "01_deepmimic_walk.npz")
     assert result.metrics.success and result.config["assist"] is True
+    assert result.config["assist_vertical_timeconst"] is None
     assert (out / "01_deepmimic_walk.json").is_file()
 
 
@@ -30,3 +31,6 @@ def test_track_bad_input(tmp_path, capsys):
     assert cli.main(["track", "deepmimic:walk", "--identity", "adult-male", "--out", str(tmp_path),
                      "--cycles", "0"]) == 2
     assert "--cycles" in capsys.readouterr().err
+    assert cli.main(["track", "deepmimic:walk", "--identity", "adult-male", "--out", str(tmp_path), "--assist",
+                     "--assist-vertical-timeconst", "-0.2"]) == 2
+    assert "assist_vertical_timeconst" in capsys.readouterr().err
