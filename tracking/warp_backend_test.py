@@ -167,6 +167,22 @@ def test_iter_reduced_yields_pieces(runs, monkeypatch):
                 assert np.array_equal(getattr(piece, f.name), getattr(whole, f.name), equal_nan=True), f.name
 
 
+def test_soft_vertical_assist_matches_the_cpu_backend(adult_male_body):
+    """TrackConfig.assist_vertical_timeconst lives in the model's actuator gains, which MJWarp
+    takes as they are: 0.2 s of the walk with a soft vertical axis gives the CPU backend's
+    figures (warp's CPU device; measured over the whole 1.27 s walk: within 1e-5 mm / 1e-4 % BW)."""
+    from tracking.rollout import track
+
+    config = TrackConfig(assist=True, assist_vertical_timeconst=0.2)
+    items = [(_clip(DURATION), "adult-male")]
+    warp, = wb.track(items, config, options=wb.WarpOptions(device="cpu"))
+    cpu, = track(items, config, backend="mujoco")
+    assert warp.config["assist_vertical_timeconst"] == 0.2 and warp.metrics.success
+    assert abs(warp.metrics.mpjpe_mm - cpu.metrics.mpjpe_mm) < MPJPE_TOL_MM
+    assert warp.metrics.residual_force_mean_n == pytest.approx(cpu.metrics.residual_force_mean_n, rel=1e-3)
+    assert warp.metrics.floor_support_pct_bw == pytest.approx(cpu.metrics.floor_support_pct_bw, rel=1e-3, abs=0.1)
+
+
 def test_batch_split_gives_same_results(runs):
     config, jobs, plans = runs["config"], runs["jobs"][:2], runs["plans"][:2]
     backend = wb.WarpBackend(wb.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
