@@ -187,6 +187,7 @@ def simulation_metrics(body, motion, assist_vertical_timeconst: float | None = N
         prefix = "sim_assisted_" if assist else "sim_unassisted_"
         row.update({prefix + k: metrics[k] for k in SIM_KEYS})
         row[prefix + "failure_reason"] = metrics["failure_reason"]
+    row["sim_assisted_vertical_timeconst_s"] = assist_vertical_timeconst
     return row, cop, error
 
 

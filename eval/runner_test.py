@@ -102,6 +102,7 @@ def test_assisted_rows_use_the_vertical_time_constant(tmp_path, adult_male_body)
     assert stiff["key"] != soft["key"] and len(read_items(tmp_path)) == 2
     assert soft["sim_assisted_floor_support_pct_bw"] > stiff["sim_assisted_floor_support_pct_bw"] + 30
     assert soft["sim_unassisted_mpjpe_mm"] == stiff["sim_unassisted_mpjpe_mm"]  # unassisted: unchanged
+    assert "vertical assist time constant 0.2 s" in (tmp_path / "tables.md").read_text()
 
 
 def test_source_rows_are_the_motion_on_its_own_body(tmp_path, adult_male_body):

@@ -72,6 +72,15 @@ def markdown_table(title: str, means: dict, columns) -> str:
     return "\n".join(lines) + "\n"
 
 
+def simulation_title(rows: list[dict]) -> str:
+    """The simulation table's title, naming a soft vertical assist where the rows used one."""
+    soft = sorted({r["sim_assisted_vertical_timeconst_s"] for r in rows
+                   if r.get("sim_assisted_vertical_timeconst_s") is not None})
+    if not soft:
+        return "Simulation (MuJoCo PD tracking)"
+    return f"Simulation (MuJoCo PD tracking; vertical assist time constant {', '.join(f'{t:g}' for t in soft)} s)"
+
+
 def build_tables(rows: list[dict]) -> dict[str, str]:
     kin = [c[0] for c in KINEMATIC_COLUMNS]
     tables = {"tab1": markdown_table("Tab. 1 — kinematic physics metrics (seed format)",
@@ -80,8 +89,8 @@ def build_tables(rows: list[dict]) -> dict[str, str]:
     if len(ablations) > 1:
         tables["tab3"] = markdown_table("Tab. 3 — ablations", ablations, KINEMATIC_COLUMNS)
     if any("sim_unassisted_success" in r for r in rows):
-        tables["sim"] = markdown_table("Simulation (MuJoCo PD tracking)",
-                                       group_means(rows, [c[0] for c in SIM_COLUMNS]), SIM_COLUMNS)
+        tables["sim"] = markdown_table(simulation_title(rows), group_means(rows, [c[0] for c in SIM_COLUMNS]),
+                                       SIM_COLUMNS)
     tables["crosscheck"] = markdown_table("Cross-check: analytic ZMP vs inverse dynamics vs simulator",
                                           group_means(rows, [c[0] for c in CROSSCHECK_COLUMNS]), CROSSCHECK_COLUMNS)
     failed = [r for r in rows if r.get("status") != "ok"]
