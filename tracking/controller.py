@@ -75,6 +75,9 @@ class TrackConfig:
                 raise InputError(f"option {name!r}: expected a positive number, got {value!r}")
         if not 0 <= self.min_support_fraction < 1:
             raise InputError(f"option 'min_support_fraction': expected a number in [0, 1), got {self.min_support_fraction!r}")
+        if self.assist_vertical_timeconst is not None and not self.assist:
+            raise InputError("option 'assist_vertical_timeconst': only applies with assist=True (--assist), got "
+                             f"{self.assist_vertical_timeconst!r} without it")
         if self.nthread is not None and (not isinstance(self.nthread, int) or self.nthread < 0):
             raise InputError(f"option 'nthread': expected None or an integer >= 0, got {self.nthread!r}")
         self.humanoid_options().validate()

@@ -141,7 +141,9 @@ def test_config_validation():
     with pytest.raises(InputError, match="assist_solref"):
         TrackConfig(assist_solref=(0.0, 1.0)).validate()
     with pytest.raises(InputError, match="assist_vertical_timeconst"):
-        TrackConfig(assist_vertical_timeconst=0.0).validate()
+        TrackConfig(assist=True, assist_vertical_timeconst=0.0).validate()
+    with pytest.raises(InputError, match="assist_vertical_timeconst.*assist=True"):
+        TrackConfig(assist_vertical_timeconst=0.2).validate()
     with pytest.raises(InputError, match="nthread"):
         TrackConfig(nthread=-1).validate()
     assert TrackConfig().validate().humanoid_options().tracking_sensors
