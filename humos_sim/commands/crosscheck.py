@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from humos_sim.commands._common import add_identity_argument, print_json
+from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
 from humos_sim.io import atomic_write_bytes
 
 DEFAULT_FPS = 240.0  # A-B differencing error is O(h^2): 0.02 mm median on the run at 240 Hz
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("motion", help="motion spec (deepmimic:walk, file.npz)")
+    parser.add_argument("motion", help=MOTION_HELP)
     add_identity_argument(parser)
     parser.add_argument("--out", help="folder for per-frame arrays (npz), statistics and plots")
     parser.add_argument("--fps", type=float, default=DEFAULT_FPS,

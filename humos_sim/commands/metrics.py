@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from humos_sim.commands._common import add_identity_argument, print_json
+from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
 
 VARIANTS = ("standard", "humos")
 RESOLUTIONS = ("full", "low")
@@ -21,7 +21,7 @@ MASS_MODELS = ("vertices", "segments")
 def add_arguments(parser) -> None:
     parser.add_argument(
         "motion", metavar="MOTION",
-        help="deepmimic:<clip>, a .npz (ours or AMASS) or a DeepMimic .txt",
+        help=MOTION_HELP,
     )
     add_identity_argument(parser)
     parser.add_argument(

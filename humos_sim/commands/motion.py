@@ -2,32 +2,52 @@
 
 ``motion info MOTION [--identity ID] [--json]`` prints frames, fps, duration, mean horizontal
 root speed and, with an identity, the lowest foot point over the motion posed on that body.
-``motion convert IN OUT.npz [--fps F] [--canonicalize] [--mirror]`` writes our ``.npz``.
+``motion convert IN OUT [--fps F] [--canonicalize] [--mirror]`` writes our ``.npz`` or, for an
+OUT ending in ``.bvh``, a BVH file on the rest skeleton of ``--identity`` (default: the motion's
+source identity, else ``adult-male``). A BVH input takes ``--bvh-map``, ``--bvh-scale``,
+``--bvh-rest`` and ``--fit-identity`` (``humos_sim.data.bvh.load_bvh``).
 MOTION is anything ``humos_sim.data.load_motion`` accepts (``deepmimic:walk``, a ``.npz`` in
-our format or AMASS layout, a DeepMimic ``.txt``).
+our format or AMASS layout, a DeepMimic ``.txt``, a ``.bvh``).
 """
 
 from __future__ import annotations
 
 import json
 
+from humos_sim.commands._common import MOTION_HELP
+
 
 def add_arguments(parser) -> None:
     sub = parser.add_subparsers(dest="action", metavar="ACTION")
     sub.required = True
     info = sub.add_parser("info", help="frames, fps, duration, root speed (and foot height for a body)")
-    info.add_argument("motion", metavar="MOTION", help="deepmimic:<clip>, a .npz (ours or AMASS) or a DeepMimic .txt")
+    info.add_argument("motion", metavar="MOTION", help=MOTION_HELP)
     info.add_argument("--identity", default=None,
                       help="pose the motion on this identity's body to report min_foot_height_m "
                       "(preset name, key=value phenotypes or a JSON file)")
     info.add_argument("--json", action="store_true", help="print the figures as JSON")
-    convert = sub.add_parser("convert", help="convert a motion to the humos-sim .npz format")
-    convert.add_argument("input", metavar="IN", help="deepmimic:<clip>, a .npz (ours or AMASS) or a DeepMimic .txt")
-    convert.add_argument("output", metavar="OUT.npz", help="output path (written atomically)")
+    convert = sub.add_parser("convert", help="convert a motion to the humos-sim .npz format or to BVH")
+    convert.add_argument("input", metavar="IN", help=MOTION_HELP)
+    convert.add_argument("output", metavar="OUT", help="output path, .npz or .bvh (written atomically)")
     convert.add_argument("--fps", type=float, default=None, help="resample to this frame rate (slerp)")
     convert.add_argument("--canonicalize", action="store_true",
                          help="remove the first frame's heading and move its root xy to the origin")
     convert.add_argument("--mirror", action="store_true", help="mirror left <-> right")
+    convert.add_argument("--identity", default=None,
+                         help="OUT.bvh: the body whose rest joints give the skeleton (default: the "
+                         "motion's source identity, else adult-male)")
+    convert.add_argument("--bvh-map", default=None,
+                         help="IN.bvh: joint naming (cmu, mixamo, biovision, humos-sim) or a JSON file "
+                         "{smpl_joint: file_joint}; default: the first naming the file matches")
+    convert.add_argument("--bvh-scale", type=float, default=None,
+                         help="IN.bvh: metres per file unit (default: m, cm or mm, detected)")
+    convert.add_argument("--bvh-rest", choices=("auto", "tpose", "align"), default="auto",
+                         help="IN.bvh: align limbs whose rest is not a T-pose (auto), none, or all")
+    convert.add_argument("--fit-identity", action="store_true",
+                         help="IN.bvh: record the anny identity fitted to its skeleton as source identity")
+
+
+BVH_OPTIONS = {"bvh_map": "--bvh-map", "bvh_scale": "--bvh-scale", "fit_identity": "--fit-identity"}
 
 
 def motion_info(motion, body=None) -> dict:
@@ -81,11 +101,39 @@ def run(args) -> int:
                 text += f", min foot height {info['min_foot_height_m']:+.3f} m"
             print(text)
         return 0
-    if not str(args.output).endswith(".npz"):
-        raise InputError(f"OUT: expected a .npz path, got {args.output!r}")
+    out = str(args.output)
+    if not out.endswith((".npz", ".bvh")):
+        raise InputError(f"OUT: expected a .npz or .bvh path, got {args.output!r}")
     if args.fps is not None and not args.fps > 0:
         raise InputError(f"--fps: expected a number > 0, got {args.fps}")
-    motion = convert_motion(load_motion(args.input), args.fps, args.canonicalize, args.mirror)
-    motion.save(args.output)
-    print(f"wrote {args.output}: {motion.num_frames} frames at {motion.fps:g} fps")
+    motion = convert_motion(_load_input(args), args.fps, args.canonicalize, args.mirror)
+    if out.endswith(".bvh"):
+        from humos_sim.body import Identity, load_body  # noqa: PLC0415
+        from humos_sim.data.bvh import write_bvh  # noqa: PLC0415
+
+        identity = Identity.parse(args.identity) if args.identity else motion.source_identity or Identity.parse("adult-male")
+        write_bvh(motion, load_body(identity).rest_joints.double().numpy(), out)
+    else:
+        if args.identity is not None:
+            raise InputError("--identity: only for an OUT.bvh (the skeleton it is written on)")
+        motion.save(out)
+    print(f"wrote {out}: {motion.num_frames} frames at {motion.fps:g} fps")
     return 0
+
+
+def _load_input(args):
+    """IN as a Motion; the --bvh-* options only apply to a .bvh."""
+    from humos_sim.data import load_motion  # noqa: PLC0415
+    from humos_sim.errors import InputError  # noqa: PLC0415
+
+    if not str(args.input).lower().endswith(".bvh"):
+        given = [flag for key, flag in BVH_OPTIONS.items() if getattr(args, key) not in (None, False)]
+        if given or args.bvh_rest != "auto":
+            raise InputError(f"{(given or ['--bvh-rest'])[0]}: only for a .bvh IN, got {args.input!r}")
+        return load_motion(args.input)
+    from humos_sim.data.bvh import load_bvh  # noqa: PLC0415
+
+    if args.bvh_scale is not None and not args.bvh_scale > 0:
+        raise InputError(f"--bvh-scale: expected metres per file unit > 0, got {args.bvh_scale}")
+    return load_bvh(args.input, joint_map=args.bvh_map, scale=args.bvh_scale, rest=args.bvh_rest,
+                    fit_identity=args.fit_identity)

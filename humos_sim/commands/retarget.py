@@ -13,9 +13,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from humos_sim.commands._common import MOTION_HELP
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("motion", metavar="MOTION", help="deepmimic:<clip>, a .npz (ours or AMASS) or a .txt clip")
+    parser.add_argument("motion", metavar="MOTION", help=MOTION_HELP)
     parser.add_argument("--identity", required=True, metavar="ID",
                         help="target identity: preset, key=value phenotypes or a .json file")
     parser.add_argument("--source-identity", metavar="ID", default=None,

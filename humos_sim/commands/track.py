@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import re
 
-from humos_sim.commands._common import add_identity_argument, print_json
+from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
 from humos_sim.io import atomic_write_bytes
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("motions", nargs="+", metavar="MOTION",
-                        help="deepmimic:<clip>, a motion .npz (humos-sim or AMASS) or a DeepMimic .txt")
+                        help=MOTION_HELP)
     add_identity_argument(parser)
     parser.add_argument("--assist", action="store_true",
                         help="pull the pelvis towards the reference root; its force is the residual")

@@ -2,7 +2,8 @@
 
 ``load_motion(spec)`` accepts everything a command-line ``MOTION`` argument may be:
 ``deepmimic:<clip>`` (vendored clips, ``deepmimic.CLIPS``), a ``.npz`` in our format or in
-AMASS layout (told apart by their keys), a DeepMimic ``.txt`` clip, or a ``Motion``.
+AMASS layout (told apart by their keys), a DeepMimic ``.txt`` clip, a ``.bvh`` file (joints
+matched by name, axes and units detected: ``humos_sim.data.bvh``), or a ``Motion``.
 
 Network features (``encode``, ``decode``, ``FeatureStats``, ``build_clip_dataset``) work
 on numpy arrays and torch tensors alike; see ``humos_sim.data.features``.
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from humos_sim.data import amass, deepmimic
+from humos_sim.data import amass, bvh, deepmimic
 from humos_sim.data.features import (
     FEATURE_DIM,
     ClipDataset,
@@ -65,9 +66,11 @@ def load_motion(spec) -> Motion:
         return _load_npz(path)
     if path.suffix == ".txt" and path.is_file():
         return deepmimic.load_deepmimic(path)
+    if path.suffix.lower() == ".bvh":
+        return bvh.load_bvh(path)
     raise InputError(
         f"motion {text!r}: expected deepmimic:<clip> (one of {', '.join(deepmimic.CLIPS)}), "
-        "a .npz file (humos-sim or AMASS) or a DeepMimic .txt clip"
+        "a .npz file (humos-sim or AMASS), a DeepMimic .txt clip or a .bvh file"
     )
 
 

@@ -106,7 +106,9 @@ def test_malformed_files_fail_clearly(tmp_path):
     with pytest.raises(InputError, match="neither"):
         load_motion(tmp_path / "other.npz")
     with pytest.raises(InputError, match="deepmimic:<clip>"):
-        load_motion("walk.bvh")
+        load_motion("walk.fbx")
+    with pytest.raises(InputError, match="BVH file .* does not exist"):
+        load_motion(tmp_path / "walk.bvh")
 
 
 def test_global_local_inverse_and_fk():
