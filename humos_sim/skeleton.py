@@ -17,6 +17,35 @@ PARENTS: tuple[int, ...] = (
 NUM_JOINTS = len(JOINT_NAMES)
 JOINT_INDEX = {name: i for i, name in enumerate(JOINT_NAMES)}
 
+# A T-pose skeleton (m; Z up, facing -Y, left +X): the rest joints of the anny ``adult-male``
+# preset (``humos_sim.body.load_body("adult-male").rest_joints``, anny 0.6.2, rounded to 0.1 mm;
+# humos_sim/data/joints_test.py re-derives them). The default rest of joint-position input
+# (``humos_sim.data.joints``) and the T-pose bones BVH rest poses are compared with.
+TPOSE_JOINTS: tuple[tuple[float, float, float], ...] = (
+    (0.0000, 0.0000, 0.9506),  # pelvis
+    (0.1189, 0.0102, 0.9460),  # l_hip
+    (-0.1189, 0.0102, 0.9460),  # r_hip
+    (0.0000, 0.0345, 1.0404),  # spine1
+    (0.1209, -0.0246, 0.5308),  # l_knee
+    (-0.1209, -0.0246, 0.5308),  # r_knee
+    (0.0000, 0.0390, 1.1850),  # spine2
+    (0.1189, 0.0059, 0.0782),  # l_ankle
+    (-0.1189, 0.0059, 0.0782),  # r_ankle
+    (0.0000, 0.0654, 1.3096),  # spine3
+    (0.1162, -0.1516, 0.0319),  # l_foot
+    (-0.1162, -0.1516, 0.0319),  # r_foot
+    (0.0000, 0.0285, 1.5331),  # neck
+    (0.0229, 0.0087, 1.4582),  # l_collar
+    (-0.0229, 0.0087, 1.4582),  # r_collar
+    (0.0000, -0.0082, 1.6323),  # head
+    (0.1958, 0.0134, 1.4342),  # l_shoulder
+    (-0.1958, 0.0134, 1.4342),  # r_shoulder
+    (0.4709, 0.0134, 1.4342),  # l_elbow
+    (-0.4709, 0.0134, 1.4342),  # r_elbow
+    (0.7408, 0.0134, 1.4342),  # l_wrist
+    (-0.7408, 0.0134, 1.4342),  # r_wrist
+)
+
 # Foot joints used by the slide loss and the Skate metric (seed §3.3: ankles and feet).
 FOOT_JOINTS: tuple[int, ...] = (7, 8, 10, 11)
 # Segments allowed to touch the ground without counting as a fall (tracking).

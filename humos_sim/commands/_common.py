@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 # What a MOTION argument may be (``humos_sim.data.load_motion``).
-MOTION_HELP = "deepmimic:<clip>, a .npz (ours or AMASS), a DeepMimic .txt or a .bvh"
+MOTION_HELP = "deepmimic:<clip>, a .npz (ours or AMASS), a DeepMimic .txt, a .bvh or a .npy of joint positions"
 
 
 def add_identity_argument(parser, required: bool = True, default: str | None = None) -> None:

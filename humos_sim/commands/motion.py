@@ -4,15 +4,17 @@
 root speed and, with an identity, the lowest foot point over the motion posed on that body.
 ``motion convert IN OUT [--fps F] [--canonicalize] [--mirror]`` writes our ``.npz`` or, for an
 OUT ending in ``.bvh``, a BVH file on the rest skeleton of ``--identity`` (default: the motion's
-source identity, else ``adult-male``). A BVH input takes ``--bvh-map``, ``--bvh-scale``,
-``--bvh-rest`` and ``--fit-identity`` (``humos_sim.data.bvh.load_bvh``).
+source identity, else ``adult-male``). A BVH input takes ``--bvh-map``, ``--bvh-rest``,
+``--fit-identity`` and ``--scale`` (``humos_sim.data.bvh.load_bvh``); a ``.npy`` of joint
+positions ``--positions-fps`` and ``--scale`` (``humos_sim.data.joints.load_positions``).
 MOTION is anything ``humos_sim.data.load_motion`` accepts (``deepmimic:walk``, a ``.npz`` in
-our format or AMASS layout, a DeepMimic ``.txt``, a ``.bvh``).
+our format or AMASS layout, a DeepMimic ``.txt``, a ``.bvh``, a ``.npy`` of joint positions).
 """
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from humos_sim.commands._common import MOTION_HELP
 
@@ -39,15 +41,20 @@ def add_arguments(parser) -> None:
     convert.add_argument("--bvh-map", default=None,
                          help="IN.bvh: joint naming (cmu, mixamo, biovision, humos-sim) or a JSON file "
                          "{smpl_joint: file_joint}; default: the first naming the file matches")
-    convert.add_argument("--bvh-scale", type=float, default=None,
-                         help="IN.bvh: metres per file unit (default: m, cm or mm, detected)")
+    convert.add_argument("--scale", type=float, default=None,
+                         help="IN.bvh or IN.npy: metres per file unit (default: .bvh m, cm or mm, "
+                         "detected; .npy metres)")
+    convert.add_argument("--positions-fps", type=float, default=None,
+                         help="IN.npy (joint positions): their frame rate (default 20, HumanML3D's)")
     convert.add_argument("--bvh-rest", choices=("auto", "tpose", "align"), default="auto",
                          help="IN.bvh: align limbs whose rest is not a T-pose (auto), none, or all")
     convert.add_argument("--fit-identity", action="store_true",
                          help="IN.bvh: record the anny identity fitted to its skeleton as source identity")
 
 
-BVH_OPTIONS = {"bvh_map": "--bvh-map", "bvh_scale": "--bvh-scale", "fit_identity": "--fit-identity"}
+# options -> the inputs they apply to
+INPUT_OPTIONS = {"bvh_map": ("--bvh-map", (".bvh",)), "fit_identity": ("--fit-identity", (".bvh",)),
+                 "scale": ("--scale", (".bvh", ".npy")), "positions_fps": ("--positions-fps", (".npy",))}
 
 
 def motion_info(motion, body=None) -> dict:
@@ -122,18 +129,26 @@ def run(args) -> int:
 
 
 def _load_input(args):
-    """IN as a Motion; the --bvh-* options only apply to a .bvh."""
+    """IN as a Motion; the input options only apply to the kinds of file they name."""
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.errors import InputError  # noqa: PLC0415
 
-    if not str(args.input).lower().endswith(".bvh"):
-        given = [flag for key, flag in BVH_OPTIONS.items() if getattr(args, key) not in (None, False)]
-        if given or args.bvh_rest != "auto":
-            raise InputError(f"{(given or ['--bvh-rest'])[0]}: only for a .bvh IN, got {args.input!r}")
-        return load_motion(args.input)
-    from humos_sim.data.bvh import load_bvh  # noqa: PLC0415
+    suffix = Path(str(args.input)).suffix.lower()
+    for key, (flag, kinds) in INPUT_OPTIONS.items():
+        if getattr(args, key) not in (None, False) and suffix not in kinds:
+            raise InputError(f"{flag}: only for a {' or '.join(kinds)} IN, got {args.input!r}")
+    if args.bvh_rest != "auto" and suffix != ".bvh":
+        raise InputError(f"--bvh-rest: only for a .bvh IN, got {args.input!r}")
+    for flag, value in (("--scale", args.scale), ("--positions-fps", args.positions_fps)):
+        if value is not None and not value > 0:
+            raise InputError(f"{flag}: expected a number > 0, got {value}")
+    if suffix == ".bvh":
+        from humos_sim.data.bvh import load_bvh  # noqa: PLC0415
 
-    if args.bvh_scale is not None and not args.bvh_scale > 0:
-        raise InputError(f"--bvh-scale: expected metres per file unit > 0, got {args.bvh_scale}")
-    return load_bvh(args.input, joint_map=args.bvh_map, scale=args.bvh_scale, rest=args.bvh_rest,
-                    fit_identity=args.fit_identity)
+        return load_bvh(args.input, joint_map=args.bvh_map, scale=args.scale, rest=args.bvh_rest,
+                        fit_identity=args.fit_identity)
+    if suffix == ".npy":
+        from humos_sim.data.joints import POSITIONS_FPS, load_positions  # noqa: PLC0415
+
+        return load_positions(args.input, args.positions_fps or POSITIONS_FPS, args.scale or 1.0)
+    return load_motion(args.input)

@@ -3,7 +3,9 @@
 ``load_motion(spec)`` accepts everything a command-line ``MOTION`` argument may be:
 ``deepmimic:<clip>`` (vendored clips, ``deepmimic.CLIPS``), a ``.npz`` in our format or in
 AMASS layout (told apart by their keys), a DeepMimic ``.txt`` clip, a ``.bvh`` file (joints
-matched by name, axes and units detected: ``humos_sim.data.bvh``), or a ``Motion``.
+matched by name, axes and units detected: ``humos_sim.data.bvh``), a ``.npy`` of SMPL-22 joint
+positions (T, 22, 3) at 20 fps (HumanML3D's ``new_joints``; rotations by inverse kinematics:
+``humos_sim.data.joints``), or a ``Motion``.
 
 Network features (``encode``, ``decode``, ``FeatureStats``, ``build_clip_dataset``) work
 on numpy arrays and torch tensors alike; see ``humos_sim.data.features``.
@@ -13,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from humos_sim.data import amass, bvh, deepmimic
+from humos_sim.data import amass, bvh, deepmimic, joints
 from humos_sim.data.features import (
     FEATURE_DIM,
     ClipDataset,
@@ -68,9 +70,11 @@ def load_motion(spec) -> Motion:
         return deepmimic.load_deepmimic(path)
     if path.suffix.lower() == ".bvh":
         return bvh.load_bvh(path)
+    if path.suffix == ".npy":
+        return joints.load_positions(path)
     raise InputError(
         f"motion {text!r}: expected deepmimic:<clip> (one of {', '.join(deepmimic.CLIPS)}), "
-        "a .npz file (humos-sim or AMASS), a DeepMimic .txt clip or a .bvh file"
+        "a .npz file (humos-sim or AMASS), a DeepMimic .txt clip, a .bvh file or a .npy of joint positions"
     )
 
 

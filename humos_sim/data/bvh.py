@@ -13,7 +13,7 @@ need no special case: a SMPL joint without a match turns with its parent.
   the ankles (``UNIT_RANGES``); anything else (inches, CMU's ASF units) needs ``scale``.
 * Rest pose: identity rotations in our convention are SMPL's T-pose. A file whose rest pose is
   not a T-pose (arms hanging, an A-pose) has its limbs aligned: a limb bone whose rest
-  direction is more than ``ALIGN_MIN_ANGLE`` from the T-pose's (``TPOSE_DIRECTIONS``) gets
+  direction is more than ``ALIGN_MIN_ANGLE`` from the T-pose's (``skeleton.TPOSE_JOINTS``) gets
   the shortest rotation taking the T-pose bone onto the file's rest bone (``rest="auto"``).
   Only legs (hips, knees) and arms (shoulders, elbows, wrists) are aligned. The trunk (pelvis,
   spine, neck, head), collars and feet are not: their rest bones differ from rig to rig with
@@ -42,7 +42,8 @@ from scipy.spatial.transform import Rotation
 from humos_sim.data.motion import Motion, local_rotations
 from humos_sim.errors import InputError
 from humos_sim.io import atomic_write_bytes
-from humos_sim.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS
+from humos_sim.data.rotations import shortest_rotation, snap_to_axis
+from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TPOSE_JOINTS
 
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
@@ -75,20 +76,12 @@ JOINT_MAPS: dict[str, dict[str, str | None]] = {
 REQUIRED_JOINTS = ("pelvis", "l_hip", "r_hip", "l_knee", "r_knee", "l_ankle", "r_ankle", "neck",
                    "l_shoulder", "r_shoulder", "l_elbow", "r_elbow")
 
-# The T-pose's bone directions (unit vectors, our axes) from each joint towards its child, for
-# the joints ``rest="auto"|"align"`` may align: rest joints of the anny ``adult-male`` preset
-# (``load_body("adult-male").rest_joints``, anny 0.6.2; bvh_test re-derives them). The wrist
-# (a leaf) continues the forearm.
-TPOSE_DIRECTIONS: dict[str, tuple[float, float, float]] = {
-    "l_hip": (0.0046, -0.0836, -0.9965), "r_hip": (-0.0046, -0.0836, -0.9965),
-    "l_knee": (-0.0043, 0.0673, -0.9977), "r_knee": (0.0043, 0.0673, -0.9977),
-    "l_shoulder": (1.0, 0.0, 0.0), "r_shoulder": (-1.0, 0.0, 0.0),
-    "l_elbow": (1.0, 0.0, 0.0), "r_elbow": (-1.0, 0.0, 0.0),
-    "l_wrist": (1.0, 0.0, 0.0), "r_wrist": (-1.0, 0.0, 0.0),
+# The joints ``rest="auto"|"align"`` may align, each with the child that defines its bone
+# (None: a leaf, which continues its parent's bone); the T-pose is ``skeleton.TPOSE_JOINTS``.
+ALIGNED_BONES: dict[str, str | None] = {
+    "l_hip": "l_knee", "r_hip": "r_knee", "l_knee": "l_ankle", "r_knee": "r_ankle", "l_shoulder": "l_elbow",
+    "r_shoulder": "r_elbow", "l_elbow": "l_wrist", "r_elbow": "r_wrist", "l_wrist": None, "r_wrist": None,
 }
-# The child whose direction defines each aligned joint's bone (SMPL tree, JOINT_NAMES).
-BONE_CHILD = {"l_hip": "l_knee", "r_hip": "r_knee", "l_knee": "l_ankle", "r_knee": "r_ankle",
-              "l_shoulder": "l_elbow", "r_shoulder": "r_elbow", "l_elbow": "l_wrist", "r_elbow": "r_wrist"}
 # Ours: a T-pose bone within 20 degrees of the file's rest bone is the same bone (bodies'
 # T-poses differ by up to ~10 degrees, e.g. anny's legs against DeepMimic's); an A-pose arm is 45.
 ALIGN_MIN_ANGLE = np.deg2rad(20.0)
@@ -96,7 +89,6 @@ REST_MODES = ("auto", "tpose", "align")
 # Rest height of the head joint above the ankles (file units) read as each unit; ours: a
 # person of 1 m to 3.5 m stands with the head joint ~0.8x their height above the ankles.
 UNIT_RANGES = ((1.0, 0.8, 3.0), (0.01, 80.0, 300.0), (0.001, 800.0, 3000.0))
-AXIS_DOMINANCE = 0.7  # ours: the up/left vectors must lie within ~45 degrees of one axis
 EXPORT_SCALE = 100.0  # file units per metre in ``write_bvh`` (centimetres)
 EXPORT_DECIMALS = 6
 # Our axes -> the export's (Y up, facing +Z, left +X), as a matrix acting on our vectors.
@@ -316,26 +308,13 @@ def resolve_map(skeleton: BvhSkeleton, joint_map: str | dict | None = None) -> d
     return out
 
 
-def _snap(v: np.ndarray, what: str, exclude: int | None = None) -> np.ndarray:
-    """The signed coordinate axis closest to ``v`` (optionally not axis ``exclude``)."""
-    a = np.abs(v).astype(np.float64)
-    if exclude is not None:
-        a[exclude] = -1.0
-    k = int(a.argmax())
-    if not a[k] >= AXIS_DOMINANCE * np.linalg.norm(v):
-        raise InputError(f"BVH rest pose: cannot tell the {what} axis (direction {np.round(v, 3).tolist()} "
-                         "is not close to one axis)")
-    axis = np.zeros(3)
-    axis[k] = np.sign(v[k])
-    return axis
-
-
 def basis(rest: np.ndarray, match: dict[str, int]) -> np.ndarray:
     """The matrix C taking file vectors to ours (file up -> +Z, file left -> +X)."""
     ankles = (rest[match["l_ankle"]] + rest[match["r_ankle"]]) / 2.0
     top = rest[match.get("head", match["neck"])]
-    up = _snap(top - ankles, "up")
-    left = _snap(rest[match["l_hip"]] - rest[match["r_hip"]], "left", exclude=int(np.abs(up).argmax()))
+    up = snap_to_axis(top - ankles, "BVH rest pose: up")
+    left = snap_to_axis(rest[match["l_hip"]] - rest[match["r_hip"]], "BVH rest pose: left",
+                        exclude=int(np.abs(up).argmax()))
     forward = np.cross(left, up)  # ours: left x up = facing (-Y)
     file_axes = np.stack([left, -forward, up], 1)  # columns: file vectors of our +X, +Y, +Z
     return file_axes.T
@@ -353,18 +332,6 @@ def unit_scale(rest: np.ndarray, match: dict[str, int], up: np.ndarray) -> float
                      "for inches, 0.056444 for CMU's ASF units)")
 
 
-def _shortest_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The rotation of least angle taking unit vector ``a`` onto unit vector ``b``."""
-    axis = np.cross(a, b)
-    s, c = np.linalg.norm(axis), float(a @ b)
-    if s < 1e-12:
-        if c > 0:
-            return np.eye(3)
-        perp = np.cross(a, np.eye(3)[int(np.abs(a).argmin())])  # a half turn about any normal
-        return Rotation.from_rotvec(np.pi * perp / np.linalg.norm(perp)).as_matrix()
-    return Rotation.from_rotvec(axis / s * np.arctan2(s, c)).as_matrix()
-
-
 def rest_alignment(skeleton: BvhSkeleton, match: dict[str, int], C: np.ndarray, rest: str = "auto"
                    ) -> dict[str, np.ndarray]:
     """SMPL joint -> A, the rotation taking its T-pose bone onto the file's rest bone (our axes),
@@ -375,11 +342,13 @@ def rest_alignment(skeleton: BvhSkeleton, match: dict[str, int], C: np.ndarray, 
     if rest == "tpose":
         return out
     pos = skeleton.rest_positions()
-    for name, ref in TPOSE_DIRECTIONS.items():
+    tpose = np.array(TPOSE_JOINTS)
+    for name, child in ALIGNED_BONES.items():
         if name not in match:
             continue
         j = match[name]
-        child = BONE_CHILD.get(name)
+        k = JOINT_INDEX[name]
+        ref = tpose[JOINT_INDEX[child]] - tpose[k] if child else tpose[k] - tpose[PARENTS[k]]
         if child in match:
             d = pos[match[child]] - pos[j]
         else:  # a leaf, or a child the file lacks: towards its own children
@@ -390,7 +359,7 @@ def rest_alignment(skeleton: BvhSkeleton, match: dict[str, int], C: np.ndarray, 
             continue
         d, ref = d / np.linalg.norm(d), np.asarray(ref) / np.linalg.norm(ref)
         if rest == "align" or np.arccos(np.clip(d @ ref, -1.0, 1.0)) > ALIGN_MIN_ANGLE:
-            out[name] = _shortest_rotation(ref, d)
+            out[name] = shortest_rotation(ref, d)
     return out
 
 

@@ -147,15 +147,6 @@ def test_fit_identity_of_the_exported_walk(walk, tmp_path):
         assert abs(motion.source_identity.values[key] - value) < 1e-3, key
 
 
-def test_tpose_directions_are_the_adult_male_rest(adult_male_body):
-    rest = adult_male_body.rest_joints.double().numpy()
-    for name, direction in bvh.TPOSE_DIRECTIONS.items():
-        j = JOINT_INDEX[name]
-        child = JOINT_INDEX[bvh.BONE_CHILD[name]] if name in bvh.BONE_CHILD else j
-        bone = rest[child] - rest[j] if child != j else rest[j] - rest[PARENTS[j]]
-        assert np.abs(bone / np.linalg.norm(bone) - direction).max() < 1e-3, name
-
-
 def test_joint_maps_and_bad_maps(walk):
     clip = bvh.parse_bvh(bvh.format_bvh(bvh.motion_to_bvh(walk, rest_skeleton())))
     assert bvh.resolve_map(clip.skeleton) == bvh.resolve_map(clip.skeleton, "humos-sim")
@@ -204,10 +195,12 @@ def test_cli_converts_to_and_from_bvh(walk, tmp_path, capsys, adult_male_body):
     rest = adult_male_body.rest_joints.double().numpy()
     assert np.abs(bvh.smpl_rest_joints(bvh.read_bvh(out)) - (rest - rest[0])).max() < 1e-6
     capsys.readouterr()
-    assert cli.main(["motion", "convert", "deepmimic:walk", str(tmp_path / "x.npz"), "--bvh-scale", "0.01"]) == 2
-    assert "--bvh-scale: only for a .bvh IN" in capsys.readouterr().err
-    assert cli.main(["motion", "convert", str(out), str(tmp_path / "x.npz"), "--bvh-scale", "0"]) == 2
-    assert "--bvh-scale: expected metres per file unit > 0" in capsys.readouterr().err
+    assert cli.main(["motion", "convert", "deepmimic:walk", str(tmp_path / "x.npz"), "--scale", "0.01"]) == 2
+    assert "--scale: only for a .bvh or .npy IN" in capsys.readouterr().err
+    assert cli.main(["motion", "convert", str(out), str(tmp_path / "x.npz"), "--scale", "0"]) == 2
+    assert "--scale: expected a number > 0" in capsys.readouterr().err
+    assert cli.main(["motion", "convert", str(out), str(tmp_path / "x.npz"), "--positions-fps", "30"]) == 2
+    assert "--positions-fps: only for a .npy IN" in capsys.readouterr().err
     assert cli.main(["motion", "convert", "deepmimic:walk", str(tmp_path / "x.npz"), "--identity", "adult-male"]) == 2
     assert "--identity: only for an OUT.bvh" in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists()

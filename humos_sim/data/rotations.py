@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from humos_sim.errors import InputError
+
 # Below this angle (rad) axis-angle conversions use Taylor series: sin(x)/x and
 # (1 - cos x)/x^2 lose all precision near 0 in float64 (our choice, ~ cube root of eps).
 SMALL_ANGLE = 1e-4
@@ -205,6 +207,44 @@ def rotation_power(R: np.ndarray, s) -> np.ndarray:
 def geodesic_angle(R0: np.ndarray, R1: np.ndarray) -> np.ndarray:
     """Angle (rad) of the rotation taking ``R0`` to ``R1``."""
     return np.linalg.norm(matrix_to_axis_angle(np.swapaxes(R0, -1, -2) @ R1), axis=-1)
+
+
+def shortest_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotations [..., 3, 3] of least angle taking directions ``a`` [..., 3] onto ``b`` [..., 3]
+    (identity where either is zero)."""
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+    na, nb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
+    ok = (na > 1e-12) & (nb > 1e-12)
+    a = a / np.where(ok, na, 1.0)[..., None]
+    b = b / np.where(ok, nb, 1.0)[..., None]
+    axis = np.cross(a, b)
+    s, c = np.linalg.norm(axis, axis=-1), (a * b).sum(-1)
+    unit = axis / np.maximum(s, 1e-300)[..., None]
+    anti = ok & (s < 1e-12) & (c < 0)
+    if np.any(anti):  # a half turn about any normal of a
+        k = np.abs(a).argmin(-1)
+        perp = np.cross(a, np.eye(3)[k])
+        unit = np.where(anti[..., None], perp / np.linalg.norm(perp, axis=-1, keepdims=True), unit)
+    angle = np.where(ok, np.arctan2(s, c), 0.0)
+    return axis_angle_to_matrix(unit * angle[..., None])
+
+
+AXIS_DOMINANCE = 0.7  # ours: a vector "along an axis" lies within ~45 degrees of it
+
+
+def snap_to_axis(v: np.ndarray, what: str, exclude: int | None = None) -> np.ndarray:
+    """The signed coordinate axis closest to ``v`` (not axis ``exclude``); ``InputError``
+    naming ``what`` when ``v`` is not within ~45 degrees of one."""
+    v = np.asarray(v, dtype=np.float64)
+    a = np.abs(v)
+    if exclude is not None:
+        a[exclude] = -1.0
+    k = int(a.argmax())
+    if not a[k] >= AXIS_DOMINANCE * np.linalg.norm(v):
+        raise InputError(f"{what}: cannot tell the axis (direction {np.round(v, 3).tolist()} is not close to one axis)")
+    axis = np.zeros(3)
+    axis[k] = np.sign(v[k])
+    return axis
 
 
 # ---- checks -----------------------------------------------------------------------------

@@ -1,0 +1,135 @@
+"""Joint positions (T, 22, 3) as Motions, by inverse kinematics over SMPL-22.
+
+Text-to-motion models (HumanML3D's ``new_joints``, and the models evaluated on it) give
+motions as the 22 SMPL joint positions per frame, in SMPL order, without rotations. This turns
+them into a Motion (local rotations + pelvis translation) so the rest of humos-sim (bodies,
+physics terms, MuJoCo tracking) applies.
+
+Per frame, parents before children, each joint's world rotation G_j is solved from where its
+children are (``rest_joints`` gives the T-pose bones, default ``skeleton.TPOSE_JOINTS``):
+
+* pelvis and spine3, whose children spread out, get the rotation that best takes two rest
+  vectors onto the observed ones (Kabsch): pelvis -> spine1 and right hip -> left hip;
+  spine3 -> neck and right collar -> left collar;
+* a joint with one child gets the shortest rotation from where its parent carries the rest
+  bone (G_parent applied to it) onto the observed bone, so a limb's twist about its own axis,
+  which joint positions cannot show, follows its parent;
+* leaves (head, toes, wrists) keep their parent's rotation.
+
+So the Motion posed on ``rest_joints`` puts every bone along the observed direction (and, for
+a skeleton with the same bone lengths, every joint where it was); on another body the
+directions, not the lengths, are kept.
+
+Axes: the up axis is the signed axis nearest ankles -> head in the first frame; it becomes our
++Z by the shortest rotation (HumanML3D's Y up and facing +Z become our Z up and facing -Y).
+Units are metres (``scale`` otherwise), checked by the head's height above the ankles.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from humos_sim.data.motion import Motion, local_rotations
+from humos_sim.data.rotations import shortest_rotation, snap_to_axis
+from humos_sim.errors import InputError
+from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TPOSE_JOINTS
+
+# HumanML3D (Guo et al., CVPR 2022) stores new_joints at 20 fps, as the seed trains (§4.1).
+POSITIONS_FPS = 20.0
+# Joints whose rotation two vectors set: (joint, towards, lateral from, lateral to).
+SPREAD_JOINTS = {"pelvis": ("spine1", "r_hip", "l_hip"), "spine3": ("neck", "r_collar", "l_collar")}
+# ours: a person's head joint stands 0.8 m to 3 m above their ankles (as bvh.UNIT_RANGES, metres)
+HEAD_HEIGHT_RANGE = (0.8, 3.0)
+
+
+def kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotations [..., 3, 3] R minimising sum_i |R a_i - b_i|^2 for vectors a, b [..., N, 3]."""
+    h = np.swapaxes(a, -1, -2) @ b
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)))
+    fix = np.ones(u.shape[:-1])
+    fix[..., -1] = d
+    return np.swapaxes(vt, -1, -2) @ (fix[..., None] * np.swapaxes(u, -1, -2))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 1e-12, n, 1.0)
+
+
+def _check(positions) -> np.ndarray:
+    try:
+        x = np.asarray(positions, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError(f"field 'positions': expected numbers of shape (T, {NUM_JOINTS}, 3)") from None
+    if x.ndim == 2 and x.shape[1] == NUM_JOINTS * 3:
+        x = x.reshape(-1, NUM_JOINTS, 3)
+    if x.ndim != 3 or x.shape[1:] != (NUM_JOINTS, 3):
+        raise InputError(f"field 'positions': expected shape (T, {NUM_JOINTS}, 3) or (T, {NUM_JOINTS * 3}) "
+                         f"of SMPL-22 joints ({', '.join(JOINT_NAMES)}), got {x.shape}")
+    if x.shape[0] < 2:
+        raise InputError(f"field 'positions': expected at least 2 frames, got {x.shape[0]}")
+    if not np.all(np.isfinite(x)):
+        raise InputError(f"field 'positions': non-finite value at frame {int(np.argwhere(~np.isfinite(x))[0][0])}")
+    return x
+
+
+def to_our_axes(positions: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """Positions in metres with Z up (module docstring)."""
+    x = _check(positions) * scale
+    ankles = (x[0, JOINT_INDEX["l_ankle"]] + x[0, JOINT_INDEX["r_ankle"]]) / 2.0
+    rise = x[0, JOINT_INDEX["head"]] - ankles
+    up = snap_to_axis(rise, "field 'positions': up (ankles -> head, first frame)")
+    height = float(rise @ up)
+    low, high = HEAD_HEIGHT_RANGE
+    if not low <= height <= high:
+        raise InputError(f"field 'positions': the head is {height:.4g} units above the ankles, not "
+                         f"{low}-{high} m; pass scale (metres per unit, e.g. 0.01 for centimetres)")
+    return x @ shortest_rotation(up, np.array([0.0, 0.0, 1.0])).T
+
+
+def positions_to_motion(positions, fps: float = POSITIONS_FPS, rest_joints=None, scale: float = 1.0,
+                        name: str = "") -> Motion:
+    """SMPL-22 joint positions (T, 22, 3) or (T, 66) -> Motion (module docstring)."""
+    x = to_our_axes(positions, scale)
+    rest = np.asarray(TPOSE_JOINTS if rest_joints is None else rest_joints, dtype=np.float64)
+    if rest.shape != (NUM_JOINTS, 3):
+        raise InputError(f"rest_joints: expected shape ({NUM_JOINTS}, 3), got {rest.shape}")
+    t = x.shape[0]
+    children = {j: [c for c in range(NUM_JOINTS) if PARENTS[c] == j] for j in range(NUM_JOINTS)}
+    world = np.empty((t, NUM_JOINTS, 3, 3))
+    for j, name_j in enumerate(JOINT_NAMES):
+        carried = np.tile(np.eye(3), (t, 1, 1)) if j == 0 else world[:, PARENTS[j]]
+        if name_j in SPREAD_JOINTS:
+            towards, a, b = (JOINT_INDEX[n] for n in SPREAD_JOINTS[name_j])
+            rest_vectors = np.stack([rest[towards] - rest[j], rest[b] - rest[a]])
+            seen = _unit(np.stack([x[:, towards] - x[:, j], x[:, b] - x[:, a]], 1))
+            carried_rest = _unit(np.einsum("tij,nj->tni", carried, rest_vectors))
+            world[:, j] = kabsch(carried_rest, seen) @ carried
+        elif len(children[j]) == 1:
+            c = children[j][0]
+            bone = np.einsum("tij,j->ti", carried, rest[c] - rest[j])
+            world[:, j] = shortest_rotation(bone, x[:, c] - x[:, j]) @ carried
+        else:
+            world[:, j] = carried
+    return Motion(root_translation=x[:, 0], rotations=local_rotations(world), fps=fps, name=name)
+
+
+def load_positions(path: str | Path, fps: float = POSITIONS_FPS, scale: float = 1.0) -> Motion:
+    """A ``.npy`` of SMPL-22 joint positions (T, 22, 3) or (T, 66) as a Motion."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"joint positions file {str(path)!r} does not exist")
+    try:
+        data = np.load(path, allow_pickle=False)
+    except ValueError as exc:
+        raise InputError(f"joint positions file {str(path)!r}: expected a plain .npy array "
+                         f"(T, {NUM_JOINTS}, 3): {exc}") from None
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0:
+        raise InputError(f"fps: expected a frame rate > 0, got {fps!r}")
+    try:
+        return positions_to_motion(data, fps, scale=scale, name=path.stem)
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
