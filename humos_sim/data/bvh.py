@@ -40,9 +40,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from humos_sim.data.motion import Motion, local_rotations
+from humos_sim.data.rotations import shortest_rotation, snap_to_axis
 from humos_sim.errors import InputError
 from humos_sim.io import atomic_write_bytes
-from humos_sim.data.rotations import shortest_rotation, snap_to_axis
 from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TPOSE_JOINTS
 
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
@@ -90,7 +90,7 @@ REST_MODES = ("auto", "tpose", "align")
 # person of 1 m to 3.5 m stands with the head joint ~0.8x their height above the ankles.
 UNIT_RANGES = ((1.0, 0.8, 3.0), (0.01, 80.0, 300.0), (0.001, 800.0, 3000.0))
 EXPORT_SCALE = 100.0  # file units per metre in ``write_bvh`` (centimetres)
-EXPORT_DECIMALS = 6
+EXPORT_DECIMALS = 6  # ours: 1e-6 degrees and 1e-6 cm, far below any mocap noise
 # Our axes -> the export's (Y up, facing +Z, left +X), as a matrix acting on our vectors.
 EXPORT_BASIS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
@@ -409,8 +409,8 @@ def smpl_rest_joints(clip: BvhClip, joint_map: str | dict | None = None, scale: 
     """The file's skeleton as SMPL-22 rest joints (22, 3), metres, our axes: its bones with the
     aligned limbs turned back into the T-pose, so that ``bvh_to_motion``'s Motion posed on them
     (``Motion.joint_positions``) puts every matched joint where the file does (where no unmatched
-    file joint between two matched ones turns). The pelvis is at the file root's offset,
-    unmatched joints sit at their parent's. E.g. for ``humos_sim.body.fit.fit_anny_identity``."""
+    file joint between two matched ones turns). The pelvis is where the file's rest pose puts
+    it, unmatched joints sit at their parent's. E.g. for ``humos_sim.body.fit.fit_anny_identity``."""
     r = _retarget(clip, joint_map, scale, rest)
     file_rest = r.scale * clip.skeleton.rest_positions() @ r.C.T
     out = np.zeros((NUM_JOINTS, 3))

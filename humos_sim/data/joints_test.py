@@ -89,3 +89,22 @@ def test_positions_files_and_bad_input(tmp_path, capsys):
     np.save(tmp_path / "obj.npy", np.array([{"motion": 1}], dtype=object))
     with pytest.raises(InputError, match="plain .npy array"):
         load_motion(tmp_path / "obj.npy")
+
+
+def test_metrics_of_positions_match_the_motion_they_came_from(tmp_path, capsys, adult_male_body):
+    """The kinematic metrics of a walk given as joint positions (the mesh's limb twist is lost)
+    are the walk's own, to ~1 mm of float and the same stable frames."""
+    import json  # noqa: PLC0415
+
+    from eval.metrics import motion_metrics  # noqa: PLC0415
+    from humos_sim.data.preprocess import ground  # noqa: PLC0415
+
+    rest = adult_male_body.rest_joints.double().numpy()
+    walk = ground(load_motion("deepmimic:walk"), adult_male_body)
+    path = tmp_path / "walk.npy"
+    np.save(path, walk.joint_positions(rest))
+    assert cli.main(["metrics", str(path), "--identity", "adult-male", "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    want = motion_metrics(walk.replace(fps=joints.POSITIONS_FPS), adult_male_body).summary()
+    assert abs(got["float_cm"] - want["float_cm"]) < 0.2 and got["penetrate_cm"] < 0.05
+    assert abs(got["dyn_stability_pct"] - want["dyn_stability_pct"]) < 3.0
