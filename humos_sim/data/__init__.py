@@ -70,7 +70,7 @@ def load_motion(spec) -> Motion:
         return deepmimic.load_deepmimic(path)
     if path.suffix.lower() == ".bvh":
         return bvh.load_bvh(path)
-    if path.suffix == ".npy":
+    if path.suffix.lower() == ".npy":
         return joints.load_positions(path)
     raise InputError(
         f"motion {text!r}: expected deepmimic:<clip> (one of {', '.join(deepmimic.CLIPS)}), "

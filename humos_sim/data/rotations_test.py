@@ -105,3 +105,24 @@ def test_torch_versions_match_numpy_and_have_gradients():
 def test_zero_quaternion_is_rejected(fn):
     with pytest.raises(ValueError):
         fn(np.zeros(4))
+
+
+def test_shortest_rotation_takes_a_onto_b_by_the_least_angle():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(100, 3)), rng.normal(size=(100, 3))
+    a[0], b[0] = [1.0, 0.0, 0.0], [-2.0, 0.0, 0.0]  # opposite: a half turn
+    a[1], b[1] = [0.0, 0.0, 1.0], [0.0, 0.0, 3.0]  # parallel: identity
+    R = r.shortest_rotation(a, b)
+    unit = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    assert np.abs(np.einsum("nij,nj->ni", R, a / np.linalg.norm(a, axis=-1, keepdims=True)) - unit).max() < 1e-12
+    assert r.is_rotation(R).all() and np.allclose(R[1], np.eye(3))
+    cos = (a * b).sum(-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1)
+    assert np.allclose(r.geodesic_angle(np.eye(3), R), np.arccos(np.clip(cos, -1, 1)))
+    assert np.allclose(r.shortest_rotation([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]), np.eye(3))
+
+
+def test_snap_to_axis():
+    assert np.array_equal(r.snap_to_axis([0.1, -0.9, 0.2], "up"), [0.0, -1.0, 0.0])
+    assert np.array_equal(r.snap_to_axis([-0.95, 0.0, 0.1], "left", exclude=2), [-1.0, 0.0, 0.0])
+    with pytest.raises(r.InputError, match="up: cannot tell the axis"):
+        r.snap_to_axis([1.0, 1.0, 0.5], "up")
