@@ -4,7 +4,9 @@ from __future__ import annotations
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--motions", required=True, help="comma-separated motion specs (deepmimic:walk,...)")
+    parser.add_argument("--motions", required=True,
+                        help="comma-separated motion specs (deepmimic:walk,...); a file pattern such as "
+                        "'samples/*.npy' stands for the files it matches, sorted")
     parser.add_argument("--identities", required=True, help="comma-separated identity presets/specs "
                         "(use ';' to separate key=value identities)")
     parser.add_argument("--methods", default="simple,simple-g",
@@ -28,6 +30,24 @@ def split_specs(text: str) -> tuple[str, ...]:
     return tuple(s.strip() for s in text.split(sep) if s.strip())
 
 
+def expand_motions(specs: tuple[str, ...]) -> tuple[str, ...]:
+    """Motion specs with every file pattern (``*``, ``?``, ``[``) replaced by its sorted matches."""
+    import glob  # noqa: PLC0415
+
+    from humos_sim.errors import InputError  # noqa: PLC0415
+
+    out: list[str] = []
+    for spec in specs:
+        if spec.startswith("deepmimic:") or not any(c in spec for c in "*?["):
+            out.append(spec)
+            continue
+        matches = sorted(glob.glob(spec))
+        if not matches:
+            raise InputError(f"--motions: the pattern {spec!r} matches no file")
+        out.extend(matches)
+    return tuple(out)
+
+
 def parse_shard(text: str) -> tuple[int, int]:
     from humos_sim.errors import InputError  # noqa: PLC0415
 
@@ -44,7 +64,7 @@ def run(args) -> int:
     from eval.report import write_report  # noqa: PLC0415
     from eval.runner import EvalConfig, run_evaluation  # noqa: PLC0415
 
-    config = EvalConfig(motions=split_specs(args.motions), identities=split_specs(args.identities),
+    config = EvalConfig(motions=expand_motions(split_specs(args.motions)), identities=split_specs(args.identities),
                         methods=split_specs(args.methods), source_identity=args.source_identity,
                         max_seconds=args.max_seconds, simulate=not args.no_sim,
                         assist_vertical_timeconst=args.assist_vertical_timeconst,
