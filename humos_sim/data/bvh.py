@@ -51,7 +51,9 @@ POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 # SMPL joint -> joint name in each convention (None: the convention has no such joint).
 # CMU: the BVH release of the CMU Graphics Lab Motion Capture Database (cgspeed.com); Mixamo:
 # Adobe Mixamo rigs (names after any "mixamorig:" prefix); biovision: the classic Biovision
-# names (Chest/Chest2, LeftCollar, LeftShoulder = upper arm); humos-sim: ``write_bvh``.
+# names (Chest/Chest2, LeftCollar, LeftShoulder = upper arm); smpl: SMPL's joint names as SMPL ->
+# BVH converters write them (Pelvis, L_Hip, ..., R_Wrist); unreal: the Unreal Engine mannequin
+# (thigh_l, calf_l, ..., spine_01-03, clavicle_l); humos-sim: ``write_bvh``.
 _LIMBS_CMU = {
     "pelvis": "Hips", "l_hip": "LeftUpLeg", "r_hip": "RightUpLeg", "l_knee": "LeftLeg",
     "r_knee": "RightLeg", "l_ankle": "LeftFoot", "r_ankle": "RightFoot", "l_foot": "LeftToeBase",
@@ -59,8 +61,17 @@ _LIMBS_CMU = {
     "r_collar": "RightShoulder", "l_shoulder": "LeftArm", "r_shoulder": "RightArm",
     "l_elbow": "LeftForeArm", "r_elbow": "RightForeArm", "l_wrist": "LeftHand", "r_wrist": "RightHand",
 }
+_SMPL_NAMES = ("Pelvis", "L_Hip", "R_Hip", "Spine1", "L_Knee", "R_Knee", "Spine2", "L_Ankle", "R_Ankle",
+               "Spine3", "L_Foot", "R_Foot", "Neck", "L_Collar", "R_Collar", "Head", "L_Shoulder",
+               "R_Shoulder", "L_Elbow", "R_Elbow", "L_Wrist", "R_Wrist")
+_UNREAL_TRUNK = {"pelvis": "pelvis", "spine1": "spine_01", "spine2": "spine_02", "spine3": "spine_03",
+                 "neck": "neck_01", "head": "head"}
+_UNREAL_SIDE = {"hip": "thigh", "knee": "calf", "ankle": "foot", "foot": "ball", "collar": "clavicle",
+                "shoulder": "upperarm", "elbow": "lowerarm", "wrist": "hand"}
 JOINT_MAPS: dict[str, dict[str, str | None]] = {
     "humos-sim": {name: name for name in JOINT_NAMES},
+    "smpl": dict(zip(JOINT_NAMES, _SMPL_NAMES)),
+    "unreal": {**_UNREAL_TRUNK, **{f"{s}_{ours}": f"{theirs}_{s}" for ours, theirs in _UNREAL_SIDE.items() for s in "lr"}},
     "cmu": {**_LIMBS_CMU, "spine1": "LowerBack", "spine2": "Spine", "spine3": "Spine1"},
     "mixamo": {**_LIMBS_CMU, "spine1": "Spine", "spine2": "Spine1", "spine3": "Spine2"},
     "biovision": {

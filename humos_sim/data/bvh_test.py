@@ -112,6 +112,9 @@ BIOVISION = dict(bvh.JOINT_MAPS["biovision"])
       ("LeftHandIndex1", "l_wrist", None), ("RightHandIndex1", "r_wrist", None))),
     # Mixamo names with their namespace, Y up facing +Z, centimetres, XYZ Euler
     ({k: v and f"mixamorig:{v}" for k, v in bvh.JOINT_MAPS["mixamo"].items()}, ("+y", "+z", "+x"), 0.01, "XYZ", ()),
+    # SMPL names (SMPL -> BVH converters) and the Unreal mannequin, Y up facing -X, metres
+    (bvh.JOINT_MAPS["smpl"], ("+y", "-x", "+z"), 1.0, "ZYX", ()),
+    (bvh.JOINT_MAPS["unreal"], ("+y", "+z", "+x"), 0.01, "XZY", ()),
 ])
 def test_foreign_rigs_with_hanging_arms_give_the_same_joints(walk, names, axes, scale, order, extra):
     rest = rest_skeleton()
