@@ -6,7 +6,8 @@ root speed and, with an identity, the lowest foot point over the motion posed on
 OUT ending in ``.bvh``, a BVH file on the rest skeleton of ``--identity`` (default: the motion's
 source identity, else ``adult-male``). A BVH input takes ``--bvh-map``, ``--bvh-rest``,
 ``--fit-identity`` and ``--scale`` (``humos_sim.data.bvh.load_bvh``); a ``.npy`` of joint
-positions ``--positions-fps`` and ``--scale`` (``humos_sim.data.joints.load_positions``).
+positions ``--positions-fps``, ``--positions-up`` and ``--scale``
+(``humos_sim.data.joints.load_positions``).
 MOTION is anything ``humos_sim.data.load_motion`` accepts (``deepmimic:walk``, a ``.npz`` in
 our format or AMASS layout, a DeepMimic ``.txt``, a ``.bvh``, a ``.npy`` of joint positions).
 """
@@ -46,6 +47,9 @@ def add_arguments(parser) -> None:
                          "detected; .npy metres)")
     convert.add_argument("--positions-fps", type=float, default=None,
                          help="IN.npy (joint positions): their frame rate (default 20, HumanML3D's)")
+    convert.add_argument("--positions-up", choices=("+x", "-x", "+y", "-y", "+z", "-z"), default=None,
+                         help="IN.npy: the up axis (default: ankles -> head in the first frame, which "
+                         "must then be upright)")
     convert.add_argument("--bvh-rest", choices=("auto", "tpose", "align"), default="auto",
                          help="IN.bvh: align limbs whose rest is not a T-pose (auto), none, or all")
     convert.add_argument("--fit-identity", action="store_true",
@@ -54,7 +58,8 @@ def add_arguments(parser) -> None:
 
 # options -> the inputs they apply to
 INPUT_OPTIONS = {"bvh_map": ("--bvh-map", (".bvh",)), "fit_identity": ("--fit-identity", (".bvh",)),
-                 "scale": ("--scale", (".bvh", ".npy")), "positions_fps": ("--positions-fps", (".npy",))}
+                 "scale": ("--scale", (".bvh", ".npy")), "positions_fps": ("--positions-fps", (".npy",)),
+                 "positions_up": ("--positions-up", (".npy",))}
 
 
 def motion_info(motion, body=None) -> dict:
@@ -150,5 +155,6 @@ def _load_input(args):
     if suffix == ".npy":
         from humos_sim.data.joints import POSITIONS_FPS, load_positions  # noqa: PLC0415
 
-        return load_positions(args.input, args.positions_fps or POSITIONS_FPS, args.scale or 1.0)
+        return load_positions(args.input, args.positions_fps or POSITIONS_FPS, args.scale or 1.0,
+                              args.positions_up)
     return load_motion(args.input)

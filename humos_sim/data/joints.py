@@ -20,9 +20,11 @@ So the Motion posed on ``rest_joints`` puts every bone along the observed direct
 a skeleton with the same bone lengths, every joint where it was); on another body the
 directions, not the lengths, are kept.
 
-Axes: the up axis is the signed axis nearest ankles -> head in the first frame; it becomes our
-+Z by the shortest rotation (HumanML3D's Y up and facing +Z become our Z up and facing -Y).
-Units are metres (``scale`` otherwise), checked by the head's height above the ankles.
+Axes: the up axis (``up``, e.g. ``"+y"``) becomes our +Z by the shortest rotation (HumanML3D's
+Y up and facing +Z become our Z up and facing -Y). By default it is the signed axis nearest
+ankles -> head in the first frame, so a clip that does not start upright (getting up, crawling)
+needs ``up``. Units are metres (``scale`` otherwise), checked by the head's height above the
+ankles when the first frame is upright.
 """
 
 from __future__ import annotations
@@ -76,24 +78,34 @@ def _check(positions) -> np.ndarray:
     return x
 
 
-def to_our_axes(positions: np.ndarray, scale: float = 1.0) -> np.ndarray:
+AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
+        "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
+
+
+def to_our_axes(positions: np.ndarray, scale: float = 1.0, up: str | None = None) -> np.ndarray:
     """Positions in metres with Z up (module docstring)."""
     x = _check(positions) * scale
-    ankles = (x[0, JOINT_INDEX["l_ankle"]] + x[0, JOINT_INDEX["r_ankle"]]) / 2.0
-    rise = x[0, JOINT_INDEX["head"]] - ankles
-    up = snap_to_axis(rise, "field 'positions': up (ankles -> head, first frame)")
-    height = float(rise @ up)
-    low, high = HEAD_HEIGHT_RANGE
-    if not low <= height <= high:
-        raise InputError(f"field 'positions': the head is {height:.4g} units above the ankles, not "
-                         f"{low}-{high} m; pass scale (metres per unit, e.g. 0.01 for centimetres)")
-    return x @ shortest_rotation(up, np.array([0.0, 0.0, 1.0])).T
+    if up is None:
+        ankles = (x[0, JOINT_INDEX["l_ankle"]] + x[0, JOINT_INDEX["r_ankle"]]) / 2.0
+        rise = x[0, JOINT_INDEX["head"]] - ankles
+        axis = snap_to_axis(rise, "field 'positions': up (ankles -> head, first frame; pass up if it "
+                            "is not upright)")
+        height = float(rise @ axis)
+        low, high = HEAD_HEIGHT_RANGE
+        if not low <= height <= high:
+            raise InputError(f"field 'positions': the head is {height:.4g} units above the ankles, not "
+                             f"{low}-{high} m; pass scale (metres per unit, e.g. 0.01 for centimetres)")
+    elif up in AXES:
+        axis = np.array(AXES[up])
+    else:
+        raise InputError(f"up: expected one of {', '.join(AXES)} or None (detected), got {up!r}")
+    return x @ shortest_rotation(axis, np.array([0.0, 0.0, 1.0])).T
 
 
 def positions_to_motion(positions, fps: float = POSITIONS_FPS, rest_joints=None, scale: float = 1.0,
-                        name: str = "") -> Motion:
+                        up: str | None = None, name: str = "") -> Motion:
     """SMPL-22 joint positions (T, 22, 3) or (T, 66) -> Motion (module docstring)."""
-    x = to_our_axes(positions, scale)
+    x = to_our_axes(positions, scale, up)
     rest = np.asarray(TPOSE_JOINTS if rest_joints is None else rest_joints, dtype=np.float64)
     if rest.shape != (NUM_JOINTS, 3):
         raise InputError(f"rest_joints: expected shape ({NUM_JOINTS}, 3), got {rest.shape}")
@@ -117,7 +129,8 @@ def positions_to_motion(positions, fps: float = POSITIONS_FPS, rest_joints=None,
     return Motion(root_translation=x[:, 0], rotations=local_rotations(world), fps=fps, name=name)
 
 
-def load_positions(path: str | Path, fps: float = POSITIONS_FPS, scale: float = 1.0) -> Motion:
+def load_positions(path: str | Path, fps: float = POSITIONS_FPS, scale: float = 1.0, up: str | None = None
+                   ) -> Motion:
     """A ``.npy`` of SMPL-22 joint positions (T, 22, 3) or (T, 66) as a Motion."""
     path = Path(path)
     if not path.is_file():
@@ -130,6 +143,6 @@ def load_positions(path: str | Path, fps: float = POSITIONS_FPS, scale: float = 
     if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0:
         raise InputError(f"fps: expected a frame rate > 0, got {fps!r}")
     try:
-        return positions_to_motion(data, fps, scale=scale, name=path.stem)
+        return positions_to_motion(data, fps, scale=scale, up=up, name=path.stem)
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None

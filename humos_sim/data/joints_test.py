@@ -35,6 +35,19 @@ def test_positions_round_trip_on_the_same_skeleton(clip):
     assert np.abs(again.joint_positions(TPOSE) - x).max() < 1e-9
 
 
+def test_a_clip_that_starts_lying_needs_its_up_axis():
+    motion = load_motion("deepmimic:getup_facedown")  # starts face down
+    y_up = motion.joint_positions(TPOSE) @ OURS_TO_Y_UP.T
+    back = joints.positions_to_motion(y_up, fps=motion.fps, up="+y")
+    assert np.abs(back.joint_positions(TPOSE) - motion.joint_positions(TPOSE)).max() < 1e-9
+    guessed = joints.positions_to_motion(y_up, fps=motion.fps)  # the first frame's "up" is horizontal
+    standing = motion.joint_positions(TPOSE)[-1]
+    assert standing[JOINT_INDEX["head"], 2] > 1.4  # it ends standing ...
+    assert guessed.joint_positions(TPOSE)[-1, JOINT_INDEX["head"], 2] < 1.0  # ... which the guess lays down
+    with pytest.raises(InputError, match="up: expected one of"):
+        joints.positions_to_motion(y_up, up="y")
+
+
 def test_bones_keep_their_directions_on_another_skeleton():
     motion = load_motion("deepmimic:run")
     x = motion.joint_positions(rest_skeleton())  # DeepMimic's bones, not anny's
