@@ -13,8 +13,9 @@ need no special case: a SMPL joint without a match turns with its parent.
   the ankles (``UNIT_RANGES``); anything else (inches, CMU's ASF units) needs ``scale``.
 * Rest pose: identity rotations in our convention are SMPL's T-pose. A file whose rest pose is
   not a T-pose (arms hanging, an A-pose) has its limbs aligned: a limb bone whose rest
-  direction is more than ``ALIGN_MIN_ANGLE`` from the T-pose's (``skeleton.TPOSE_JOINTS``) gets
-  the shortest rotation taking the T-pose bone onto the file's rest bone (``rest="auto"``).
+  direction is more than ``ALIGN_MIN_ANGLE`` (15 degrees) from the T-pose's
+  (``skeleton.TPOSE_JOINTS``) gets the shortest rotation taking the T-pose bone onto the
+  file's rest bone (``rest="auto"``); a wrist is aligned with its elbow.
   Only legs (hips, knees) and arms (shoulders, elbows, wrists) are aligned. The trunk (pelvis,
   spine, neck, head), collars and feet are not: their rest bones differ from rig to rig with
   where the joints sit (chest joint; ankle height over the ball of the foot, e.g. Mixamo's foot
@@ -88,14 +89,16 @@ REQUIRED_JOINTS = ("pelvis", "l_hip", "r_hip", "l_knee", "r_knee", "l_ankle", "r
                    "l_shoulder", "r_shoulder", "l_elbow", "r_elbow")
 
 # The joints ``rest="auto"|"align"`` may align, each with the child that defines its bone
-# (None: a leaf, which continues its parent's bone); the T-pose is ``skeleton.TPOSE_JOINTS``.
+# (None: a leaf, which continues its parent's bone, and is aligned only with its parent: a hand's
+# direction from its fingers is too rough to judge alone); the T-pose is ``skeleton.TPOSE_JOINTS``.
 ALIGNED_BONES: dict[str, str | None] = {
     "l_hip": "l_knee", "r_hip": "r_knee", "l_knee": "l_ankle", "r_knee": "r_ankle", "l_shoulder": "l_elbow",
     "r_shoulder": "r_elbow", "l_elbow": "l_wrist", "r_elbow": "r_wrist", "l_wrist": None, "r_wrist": None,
 }
-# Ours: a T-pose bone within 20 degrees of the file's rest bone is the same bone (bodies'
-# T-poses differ by up to ~10 degrees, e.g. anny's legs against DeepMimic's); an A-pose arm is 45.
-ALIGN_MIN_ANGLE = np.deg2rad(20.0)
+# Ours: a T-pose bone within 15 degrees of the file's rest bone is the same bone. T-poses differ
+# by less (measured against TPOSE_JOINTS: anny presets' legs <= 1.2 degrees, DeepMimic's 4.8, a
+# Mixamo rig's 7.3); rests that are not T-poses by more (an A-pose arm 45, hanging arms 84-90).
+ALIGN_MIN_ANGLE = np.deg2rad(15.0)
 REST_MODES = ("auto", "tpose", "align")
 # Rest height of the head joint above the ankles (file units) read as each unit; ours: a
 # person of 1 m to 3.5 m stands with the head joint ~0.8x their height above the ankles.
@@ -369,7 +372,11 @@ def rest_alignment(skeleton: BvhSkeleton, match: dict[str, int], C: np.ndarray, 
         if np.linalg.norm(d) < 1e-9:
             continue
         d, ref = d / np.linalg.norm(d), np.asarray(ref) / np.linalg.norm(ref)
-        if rest == "align" or np.arccos(np.clip(d @ ref, -1.0, 1.0)) > ALIGN_MIN_ANGLE:
+        if child is None:
+            aligned = JOINT_NAMES[PARENTS[k]] in out
+        else:
+            aligned = rest == "align" or np.arccos(np.clip(d @ ref, -1.0, 1.0)) > ALIGN_MIN_ANGLE
+        if aligned:
             out[name] = shortest_rotation(ref, d)
     return out
 

@@ -1,5 +1,5 @@
 """BVH reading and writing: our export round-trips, foreign rigs (other names, axes, units,
-channel orders, extra joints, a hanging-arm rest pose) of the real DeepMimic walk are read back
+channel orders, extra joints, hanging or A-pose arms at rest) of the real DeepMimic walk are read back
 onto the same joint positions, and malformed files are refused with the line."""
 
 import numpy as np
@@ -13,8 +13,12 @@ from humos_sim.data.rotations import geodesic_angle, rot_y
 from humos_sim.errors import InputError
 from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES, PARENTS
 
-ARM_DOWN = {"l": rot_y(np.pi / 2), "r": rot_y(-np.pi / 2)}  # T-pose arm -> hanging
 ARMS = ("shoulder", "elbow", "wrist")
+
+
+def arm_down(side: str, angle: float) -> np.ndarray:
+    """The T-pose arm of ``side`` lowered by ``angle`` (pi/2: hanging, pi/4: an A-pose)."""
+    return rot_y(angle if side == "l" else -angle)
 
 
 @pytest.fixture(scope="module")
@@ -28,14 +32,14 @@ def _ours_to_file(up: str, facing: str, left: str) -> np.ndarray:
     return np.array([axis[left], -np.array(axis[facing]), axis[up]], dtype=float).T
 
 
-def foreign_clip(motion, rest, names, M, scale, order="ZXY", arms_down=False, extra=()):
+def foreign_clip(motion, rest, names, M, scale, order="ZXY", arms_down=0.0, extra=()):
     """``motion`` on skeleton ``rest`` written as another rig would: joint ``names``
     (SMPL -> file name, None = the rig lacks it), file axes ``M`` (ours -> file), ``scale``
-    metres per unit, Euler ``order``, arms hanging at rest, and ``extra`` joints
+    metres per unit, Euler ``order``, arms lowered by ``arms_down`` (rad) at rest, and ``extra`` joints
     ``(name, parent SMPL joint, child SMPL joint or None)`` the reader must ignore: an
     intermediate joint halfway to the child, or (child None) a finger beyond a wrist."""
     world_ours = motion.global_rotations()
-    align = {f"{s}_{a}": ARM_DOWN[s] for s in "lr" for a in ARMS} if arms_down else {}
+    align = {f"{s}_{a}": arm_down(s, arms_down) for s in "lr" for a in ARMS} if arms_down else {}
     rest_world = [align.get(n, np.eye(3)) for n in JOINT_NAMES]
     pos = np.zeros_like(rest)  # the rig's rest pose, our axes
     for j, p in enumerate(PARENTS):
@@ -103,28 +107,29 @@ def test_export_round_trip(walk, tmp_path):
 BIOVISION = dict(bvh.JOINT_MAPS["biovision"])
 
 
-@pytest.mark.parametrize("names, axes, scale, order, extra", [
+@pytest.mark.parametrize("names, axes, scale, order, extra, arms", [
     # Biovision names, up +Y facing +X, millimetres, YXZ Euler: no spine2, no toes
-    (BIOVISION, ("+y", "+x", "-z"), 0.001, "YXZ", ()),
+    (BIOVISION, ("+y", "+x", "-z"), 0.001, "YXZ", (), np.pi / 2),
     # CMU names and LHipJoint/RHipJoint between hips and legs, fingers; Z up facing -Y; inches
     (bvh.JOINT_MAPS["cmu"], ("+z", "-y", "+x"), 0.0254, "ZYX",
      (("LHipJoint", "pelvis", "l_hip"), ("RHipJoint", "pelvis", "r_hip"),
-      ("LeftHandIndex1", "l_wrist", None), ("RightHandIndex1", "r_wrist", None))),
+      ("LeftHandIndex1", "l_wrist", None), ("RightHandIndex1", "r_wrist", None)), np.pi / 2),
     # Mixamo names with their namespace, Y up facing +Z, centimetres, XYZ Euler
-    ({k: v and f"mixamorig:{v}" for k, v in bvh.JOINT_MAPS["mixamo"].items()}, ("+y", "+z", "+x"), 0.01, "XYZ", ()),
-    # SMPL names (SMPL -> BVH converters) and the Unreal mannequin, Y up facing -X, metres
-    (bvh.JOINT_MAPS["smpl"], ("+y", "-x", "+z"), 1.0, "ZYX", ()),
-    (bvh.JOINT_MAPS["unreal"], ("+y", "+z", "+x"), 0.01, "XZY", ()),
+    ({k: v and f"mixamorig:{v}" for k, v in bvh.JOINT_MAPS["mixamo"].items()}, ("+y", "+z", "+x"), 0.01, "XYZ", (),
+     np.pi / 2),
+    # SMPL names (SMPL -> BVH converters) in an A-pose, Y up facing -X, metres; the Unreal mannequin
+    (bvh.JOINT_MAPS["smpl"], ("+y", "-x", "+z"), 1.0, "ZYX", (), np.pi / 4),
+    (bvh.JOINT_MAPS["unreal"], ("+y", "+z", "+x"), 0.01, "XZY", (), np.pi / 2),
 ])
-def test_foreign_rigs_with_hanging_arms_give_the_same_joints(walk, names, axes, scale, order, extra):
+def test_foreign_rigs_with_lowered_arms_give_the_same_joints(walk, names, axes, scale, order, extra, arms):
     rest = rest_skeleton()
-    clip = foreign_clip(walk, rest, names, _ours_to_file(*axes), scale, order, arms_down=True, extra=extra)
+    clip = foreign_clip(walk, rest, names, _ours_to_file(*axes), scale, order, arms_down=arms, extra=extra)
     explicit = scale if scale == 0.0254 else None
     if explicit:  # inches are not told from a child in centimetres: the reader asks
         with pytest.raises(InputError, match="pass scale"):
             bvh.bvh_to_motion(clip)
     motion = bvh.bvh_to_motion(clip, scale=explicit)
-    # the hanging arms are recognised and turned back into the T-pose; legs are not touched
+    # the lowered arms are recognised and turned back into the T-pose; legs are not touched
     match = bvh.resolve_map(clip.skeleton)
     aligned = bvh.rest_alignment(clip.skeleton, match, bvh.basis(clip.skeleton.rest_positions(), match))
     assert sorted(aligned) == sorted(f"{s}_{a}" for s in "lr" for a in ARMS)
@@ -137,10 +142,10 @@ def test_foreign_rigs_with_hanging_arms_give_the_same_joints(walk, names, axes, 
     rig_rest = bvh.smpl_rest_joints(clip, scale=explicit)
     present = [JOINT_INDEX[n] for n, v in names.items() if v is not None]
     assert np.abs(rig_rest[present] - (rest - rest[0])[present]).max() < 1e-5
-    # read as a T-pose, the arms hang where the walk swings them
+    # read as a T-pose, the arms hang lower than the walk swings them
     as_tpose = bvh.bvh_to_motion(clip, scale=explicit, rest="tpose")
     wrist = JOINT_INDEX["l_wrist"]
-    assert np.abs(as_tpose.joint_positions(rest)[:, wrist] - walk.joint_positions(rest)[:, wrist]).max() > 0.3
+    assert np.abs(as_tpose.joint_positions(rest)[:, wrist] - walk.joint_positions(rest)[:, wrist]).max() > 0.2
 
 
 def test_fit_identity_of_the_exported_walk(walk, tmp_path):
