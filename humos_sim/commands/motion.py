@@ -1,7 +1,8 @@
 """``humos-sim motion``: inspect and convert motions.
 
 ``motion info MOTION [--identity ID] [--json]`` prints frames, fps, duration, mean horizontal
-root speed and, with an identity, the lowest foot point over the motion posed on that body.
+root speed and, with an identity, the lowest foot point over the motion posed on that body; for a
+``.bvh``, how it is read (``humos_sim.data.bvh.describe``: naming, axes, unit, aligned joints).
 ``motion convert IN OUT [--fps F] [--canonicalize] [--mirror]`` writes our ``.npz`` or, for an
 OUT ending in ``.bvh``, a BVH file on the rest skeleton of ``--identity`` (default: the motion's
 source identity, else ``adult-male``). A BVH input takes ``--bvh-map``, ``--bvh-rest``,
@@ -104,6 +105,10 @@ def run(args) -> int:
 
             body = load_body(Identity.parse(args.identity))
         info = motion_info(motion, body)
+        if str(args.motion).lower().endswith(".bvh"):
+            from humos_sim.data.bvh import describe, read_bvh  # noqa: PLC0415
+
+            info["bvh"] = describe(read_bvh(args.motion))
         if args.json:
             print(json.dumps(info, indent=2))
         else:
@@ -111,6 +116,11 @@ def run(args) -> int:
                     f"{info['duration_s']:.3f} s, mean root speed {info['mean_root_speed_mps']:.3f} m/s")
             if "min_foot_height_m" in info:
                 text += f", min foot height {info['min_foot_height_m']:+.3f} m"
+            if "bvh" in info:
+                b = info["bvh"]
+                text += (f"\n  BVH: {b['naming']} names, up {b['up_axis']}, left {b['left_axis']}, "
+                         f"{b['metres_per_unit']:g} m per unit, aligned: {', '.join(b['aligned']) or 'none'}, "
+                         f"SMPL joints missing: {', '.join(b['missing']) or 'none'}")
             print(text)
         return 0
     out = str(args.output)

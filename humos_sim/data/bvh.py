@@ -285,16 +285,21 @@ def _bare(name: str) -> str:
     return name.rsplit(":", 1)[-1]
 
 
+def naming(skeleton: BvhSkeleton) -> str | None:
+    """The first preset of ``JOINT_MAPS`` all of whose names the file has, or None."""
+    names = {_bare(n) for n in skeleton.names}
+    return next((k for k, m in JOINT_MAPS.items() if all(v is None or v in names for v in m.values())), None)
+
+
 def resolve_map(skeleton: BvhSkeleton, joint_map: str | dict | None = None) -> dict[str, int]:
     """SMPL joint -> index of the file joint, from a preset name, a dict
     ``{smpl_joint: file_joint_name | None}`` or (None) the first preset all of whose names
     the file has."""
     index = {_bare(n): j for j, n in enumerate(skeleton.names)}
     if joint_map is None:
-        for name, mapping in JOINT_MAPS.items():
-            if all(v is None or v in index for v in mapping.values()):
-                joint_map = mapping
-                break
+        preset = naming(skeleton)
+        if preset is not None:
+            joint_map = JOINT_MAPS[preset]
         else:
             raise InputError(
                 f"BVH joints {sorted(index)}: no known naming ({', '.join(JOINT_MAPS)}) matches; "
@@ -420,6 +425,31 @@ def bvh_to_motion(clip: BvhClip, joint_map: str | dict | None = None, scale: flo
             world[:, j] = world[:, PARENTS[j]]
     root = r.scale * pos[:, r.match["pelvis"]] @ r.C.T
     return Motion(root_translation=root, rotations=local_rotations(world), fps=1.0 / clip.frame_time, name=name)
+
+
+def describe(clip: BvhClip, joint_map: str | dict | None = None, scale: float | None = None,
+             rest: str = "auto") -> dict:
+    """How ``bvh_to_motion`` reads this file, as JSON-ready figures: the naming matched, SMPL joint
+    -> file joint, SMPL joints the file lacks, file joints it ignores, the file axes that become
+    our +Z (up) and +X (left), metres per unit and the joints aligned out of a non-T-pose rest."""
+    r = _retarget(clip, joint_map, scale, rest)
+    sk = clip.skeleton
+
+    def axis(v: np.ndarray) -> str:
+        k = int(np.abs(v).argmax())
+        return ("+" if v[k] > 0 else "-") + "xyz"[k]
+
+    used = set(r.match.values())
+    return {
+        "naming": (joint_map if isinstance(joint_map, str) else "custom") if joint_map is not None
+        else naming(sk),
+        "joints": {smpl: sk.names[j] for smpl, j in r.match.items()},
+        "missing": [n for n in JOINT_NAMES if n not in r.match],
+        "ignored": [n for j, n in enumerate(sk.names) if j not in used],
+        "up_axis": axis(r.C[2]), "left_axis": axis(r.C[0]),
+        "metres_per_unit": r.scale,
+        "aligned": [n for n in JOINT_NAMES if n in r.align],
+    }
 
 
 def smpl_rest_joints(clip: BvhClip, joint_map: str | dict | None = None, scale: float | None = None,

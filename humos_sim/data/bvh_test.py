@@ -2,6 +2,8 @@
 channel orders, extra joints, hanging or A-pose arms at rest) of the real DeepMimic walk are read back
 onto the same joint positions, and malformed files are refused with the line."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -129,10 +131,13 @@ def test_foreign_rigs_with_lowered_arms_give_the_same_joints(walk, names, axes, 
         with pytest.raises(InputError, match="pass scale"):
             bvh.bvh_to_motion(clip)
     motion = bvh.bvh_to_motion(clip, scale=explicit)
-    # the lowered arms are recognised and turned back into the T-pose; legs are not touched
-    match = bvh.resolve_map(clip.skeleton)
-    aligned = bvh.rest_alignment(clip.skeleton, match, bvh.basis(clip.skeleton.rest_positions(), match))
-    assert sorted(aligned) == sorted(f"{s}_{a}" for s in "lr" for a in ARMS)
+    # the lowered arms are recognised and turned back into the T-pose; legs are not touched;
+    # axes, unit, missing and extra joints are what the rig has
+    d = bvh.describe(clip, scale=explicit)
+    assert sorted(d["aligned"]) == sorted(f"{s}_{a}" for s in "lr" for a in ARMS)
+    assert (d["up_axis"], d["left_axis"], d["metres_per_unit"]) == (axes[0], axes[2], scale)
+    assert d["missing"] == [n for n in JOINT_NAMES if names.get(n) is None]
+    assert d["ignored"] == [x[0] for x in extra] and d["naming"] in bvh.JOINT_MAPS
     err = np.abs(motion.joint_positions(rest) - walk.joint_positions(rest)).max()
     assert err < 1e-5, err
     # a joint the rig lacks turns with its parent
@@ -203,6 +208,10 @@ def test_cli_converts_to_and_from_bvh(walk, tmp_path, capsys, adult_male_body):
     rest = adult_male_body.rest_joints.double().numpy()
     assert np.abs(bvh.smpl_rest_joints(bvh.read_bvh(out)) - (rest - rest[0])).max() < 1e-6
     capsys.readouterr()
+    assert cli.main(["motion", "info", str(out), "--json"]) == 0
+    read = json.loads(capsys.readouterr().out)["bvh"]
+    assert (read["naming"], read["up_axis"], read["left_axis"], read["metres_per_unit"]) == ("humos-sim", "+y", "+x", 0.01)
+    assert read["aligned"] == read["missing"] == read["ignored"] == []
     assert cli.main(["motion", "convert", "deepmimic:walk", str(tmp_path / "x.npz"), "--scale", "0.01"]) == 2
     assert "--scale: only for a .bvh or .npy IN" in capsys.readouterr().err
     assert cli.main(["motion", "convert", str(out), str(tmp_path / "x.npz"), "--scale", "0"]) == 2
