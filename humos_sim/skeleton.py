@@ -46,6 +46,10 @@ TPOSE_JOINTS: tuple[tuple[float, float, float], ...] = (
     (-0.7408, 0.0134, 1.4342),  # r_wrist
 )
 
+# Ours: a person (about 1 m to 3.5 m tall) stands with the head joint 0.8 m to 3 m above the
+# ankles; tells units (BVH) and checks metres (joint positions).
+HEAD_ABOVE_ANKLES_M = (0.8, 3.0)
+
 # Foot joints used by the slide loss and the Skate metric (seed §3.3: ankles and feet).
 FOOT_JOINTS: tuple[int, ...] = (7, 8, 10, 11)
 # Segments allowed to touch the ground without counting as a fall (tracking).

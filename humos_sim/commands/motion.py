@@ -126,8 +126,6 @@ def run(args) -> int:
     out = str(args.output)
     if not out.endswith((".npz", ".bvh")):
         raise InputError(f"OUT: expected a .npz or .bvh path, got {args.output!r}")
-    if args.fps is not None and not args.fps > 0:
-        raise InputError(f"--fps: expected a number > 0, got {args.fps}")
     motion = convert_motion(_load_input(args), args.fps, args.canonicalize, args.mirror)
     if out.endswith(".bvh"):
         from humos_sim.body import Identity, load_body  # noqa: PLC0415
@@ -144,7 +142,7 @@ def run(args) -> int:
 
 
 def _load_input(args):
-    """IN as a Motion; the input options only apply to the kinds of file they name."""
+    """IN as a Motion, once the numeric options are > 0 and the input options fit the kind of IN."""
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.errors import InputError  # noqa: PLC0415
 
@@ -154,7 +152,7 @@ def _load_input(args):
             raise InputError(f"{flag}: only for a {' or '.join(kinds)} IN, got {args.input!r}")
     if args.bvh_rest != "auto" and suffix != ".bvh":
         raise InputError(f"--bvh-rest: only for a .bvh IN, got {args.input!r}")
-    for flag, value in (("--scale", args.scale), ("--positions-fps", args.positions_fps)):
+    for flag, value in (("--fps", args.fps), ("--scale", args.scale), ("--positions-fps", args.positions_fps)):
         if value is not None and not value > 0:
             raise InputError(f"{flag}: expected a number > 0, got {value}")
     if suffix == ".bvh":

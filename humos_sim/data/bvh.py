@@ -44,7 +44,7 @@ from humos_sim.data.motion import Motion, local_rotations
 from humos_sim.data.rotations import shortest_rotation, snap_to_axis
 from humos_sim.errors import InputError
 from humos_sim.io import atomic_write_bytes
-from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TPOSE_JOINTS
+from humos_sim.skeleton import HEAD_ABOVE_ANKLES_M, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TPOSE_JOINTS
 
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
@@ -100,9 +100,9 @@ ALIGNED_BONES: dict[str, str | None] = {
 # Mixamo rig's 7.3); rests that are not T-poses by more (an A-pose arm 45, hanging arms 84-90).
 ALIGN_MIN_ANGLE = np.deg2rad(15.0)
 REST_MODES = ("auto", "tpose", "align")
-# Rest height of the head joint above the ankles (file units) read as each unit; ours: a
-# person of 1 m to 3.5 m stands with the head joint ~0.8x their height above the ankles.
-UNIT_RANGES = ((1.0, 0.8, 3.0), (0.01, 80.0, 300.0), (0.001, 800.0, 3000.0))
+# Rest height of the head joint above the ankles (file units) read as metres, cm and mm.
+UNIT_RANGES = tuple((scale, HEAD_ABOVE_ANKLES_M[0] / scale, HEAD_ABOVE_ANKLES_M[1] / scale)
+                    for scale in (1.0, 0.01, 0.001))
 EXPORT_SCALE = 100.0  # file units per metre in ``write_bvh`` (centimetres)
 EXPORT_DECIMALS = 6  # ours: 1e-6 degrees and 1e-6 cm, far below any mocap noise
 # Our axes -> the export's (Y up, facing +Z, left +X), as a matrix acting on our vectors.
@@ -327,11 +327,15 @@ def resolve_map(skeleton: BvhSkeleton, joint_map: str | dict | None = None) -> d
     return out
 
 
+def _head_over_ankles(rest: np.ndarray, match: dict[str, int]) -> np.ndarray:
+    """Rest vector from the ankles' midpoint to the head (the neck if the file has no head)."""
+    ankles = (rest[match["l_ankle"]] + rest[match["r_ankle"]]) / 2.0
+    return rest[match.get("head", match["neck"])] - ankles
+
+
 def basis(rest: np.ndarray, match: dict[str, int]) -> np.ndarray:
     """The matrix C taking file vectors to ours (file up -> +Z, file left -> +X)."""
-    ankles = (rest[match["l_ankle"]] + rest[match["r_ankle"]]) / 2.0
-    top = rest[match.get("head", match["neck"])]
-    up = snap_to_axis(top - ankles, "BVH rest pose: up")
+    up = snap_to_axis(_head_over_ankles(rest, match), "BVH rest pose: up")
     left = snap_to_axis(rest[match["l_hip"]] - rest[match["r_hip"]], "BVH rest pose: left",
                         exclude=int(np.abs(up).argmax()))
     forward = np.cross(left, up)  # ours: left x up = facing (-Y)
@@ -341,8 +345,7 @@ def basis(rest: np.ndarray, match: dict[str, int]) -> np.ndarray:
 
 def unit_scale(rest: np.ndarray, match: dict[str, int], up: np.ndarray) -> float:
     """Metres per file unit from the rest height of the head above the ankles (``UNIT_RANGES``)."""
-    ankles = (rest[match["l_ankle"]] + rest[match["r_ankle"]]) / 2.0
-    height = float((rest[match.get("head", match["neck"])] - ankles) @ up)
+    height = float(_head_over_ankles(rest, match) @ up)
     for scale, low, high in UNIT_RANGES:
         if low <= height <= high:
             return scale
@@ -394,11 +397,15 @@ class _Retarget:
     scale: float  # metres per file unit
     align: dict[str, np.ndarray]  # SMPL joint -> rest alignment (absent: identity)
 
-    def rest_world(self, j: int) -> np.ndarray:
-        """World rotation of SMPL joint ``j`` in the file's rest pose (unmatched: its parent's)."""
+    def matched(self, j: int) -> str:
+        """SMPL joint ``j`` or, if the file lacks it, its nearest ancestor the file has."""
         while JOINT_NAMES[j] not in self.match:
             j = PARENTS[j]
-        return self.align.get(JOINT_NAMES[j], np.eye(3))
+        return JOINT_NAMES[j]
+
+    def rest_world(self, j: int) -> np.ndarray:
+        """World rotation of SMPL joint ``j`` in the file's rest pose (unmatched: its parent's)."""
+        return self.align.get(self.matched(j), np.eye(3))
 
 
 def _retarget(clip: BvhClip, joint_map, scale, rest: str) -> _Retarget:
@@ -462,14 +469,14 @@ def smpl_rest_joints(clip: BvhClip, joint_map: str | dict | None = None, scale: 
     r = _retarget(clip, joint_map, scale, rest)
     file_rest = r.scale * clip.skeleton.rest_positions() @ r.C.T
     out = np.zeros((NUM_JOINTS, 3))
-    for j, smpl in enumerate(JOINT_NAMES):
-        if j == 0 or smpl not in r.match:
-            out[j] = file_rest[r.match["pelvis"]] if j == 0 else out[PARENTS[j]]
+    out[0] = file_rest[r.match["pelvis"]]
+    for j in range(1, NUM_JOINTS):
+        if JOINT_NAMES[j] not in r.match:
+            out[j] = out[PARENTS[j]]
             continue
-        p = PARENTS[j]
-        while JOINT_NAMES[p] not in r.match:
-            p = PARENTS[p]
-        out[j] = out[p] + r.rest_world(PARENTS[j]).T @ (file_rest[r.match[smpl]] - file_rest[r.match[JOINT_NAMES[p]]])
+        parent = r.matched(PARENTS[j])  # the unmatched joints in between sit where it does
+        bone = file_rest[r.match[JOINT_NAMES[j]]] - file_rest[r.match[parent]]
+        out[j] = out[JOINT_INDEX[parent]] + r.rest_world(PARENTS[j]).T @ bone
     return out
 
 
@@ -536,7 +543,7 @@ def format_bvh(clip: BvhClip, decimals: int = EXPORT_DECIMALS) -> str:
         pad = "  " * depth
         out.write(f"{pad}{'JOINT' if depth else 'ROOT'} {sk.names[j]}\n{pad}{{\n")
         out.write(f"{pad}  OFFSET {' '.join(fmt.format(v) for v in sk.offsets[j])}\n")
-        out.write(f"{pad}  CHANNELS {len(sk.channels[j])} {' '.join(sk.channels[j])}\n".replace("  \n", "\n"))
+        out.write(f"{pad}  {' '.join(['CHANNELS', str(len(sk.channels[j])), *sk.channels[j]])}\n")
         columns.extend(range(starts[j], starts[j + 1]))
         for c in children[j]:
             write(c, depth + 1)

@@ -36,14 +36,12 @@ import numpy as np
 from humos_sim.data.motion import Motion, local_rotations
 from humos_sim.data.rotations import shortest_rotation, snap_to_axis
 from humos_sim.errors import InputError
-from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TPOSE_JOINTS
+from humos_sim.skeleton import HEAD_ABOVE_ANKLES_M, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TPOSE_JOINTS
 
 # HumanML3D (Guo et al., CVPR 2022) stores new_joints at 20 fps, as the seed trains (§4.1).
 POSITIONS_FPS = 20.0
 # Joints whose rotation two vectors set: (joint, towards, lateral from, lateral to).
 SPREAD_JOINTS = {"pelvis": ("spine1", "r_hip", "l_hip"), "spine3": ("neck", "r_collar", "l_collar")}
-# ours: a person's head joint stands 0.8 m to 3 m above their ankles (as bvh.UNIT_RANGES, metres)
-HEAD_HEIGHT_RANGE = (0.8, 3.0)
 
 
 def kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -91,7 +89,7 @@ def to_our_axes(positions: np.ndarray, scale: float = 1.0, up: str | None = None
         axis = snap_to_axis(rise, "field 'positions': up (ankles -> head, first frame; pass up if it "
                             "is not upright)")
         height = float(rise @ axis)
-        low, high = HEAD_HEIGHT_RANGE
+        low, high = HEAD_ABOVE_ANKLES_M
         if not low <= height <= high:
             raise InputError(f"field 'positions': the head is {height:.4g} units above the ankles, not "
                              f"{low}-{high} m; pass scale (metres per unit, e.g. 0.01 for centimetres)")
@@ -140,8 +138,6 @@ def load_positions(path: str | Path, fps: float = POSITIONS_FPS, scale: float = 
     except ValueError as exc:
         raise InputError(f"joint positions file {str(path)!r}: expected a plain .npy array "
                          f"(T, {NUM_JOINTS}, 3): {exc}") from None
-    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0:
-        raise InputError(f"fps: expected a frame rate > 0, got {fps!r}")
     try:
         return positions_to_motion(data, fps, scale=scale, up=up, name=path.stem)
     except InputError as exc:
