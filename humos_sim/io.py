@@ -16,6 +16,7 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], object]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, _file_mode(path))
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
@@ -30,6 +31,17 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], object]) -> None:
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """``atomic_write`` of a bytes object."""
     atomic_write(path, lambda f: f.write(data))
+
+
+def _file_mode(path: Path) -> int:
+    """Permission bits for ``path``: its current ones when it exists, else what ``open()`` gives a
+    new file under the process umask (mkstemp's own 0600 would hide results from other users)."""
+    try:
+        return path.stat().st_mode & 0o7777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
 
 
 def _fsync_dir(directory: Path) -> None:

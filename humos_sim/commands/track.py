@@ -1,7 +1,8 @@
 """``humos-sim track``: PD-track motions with an identity's humanoid in MuJoCo.
 
 Writes one ``TrackResult`` per motion to ``--out`` (``NN_<motion>.npz`` + ``.json``) and the
-batch summary ``track.json``; ``--json`` prints that summary:
+batch summary ``track.json``; ``--video`` adds ``NN_<motion>.gif`` (simulated left, reference right);
+``--json`` prints that summary:
 ``{"items": [{"motion", "identity", "success", "failure_reason", "time_to_fall_s", "mpjpe_mm",
 "residual_force_mean_n", "residual_force_pct_bw"}]}``.
 """
@@ -12,6 +13,8 @@ import re
 
 from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
 from humos_sim.io import atomic_write_bytes
+
+VIDEO_FPS = 20.0  # frames/s of a one-frame result's GIF, the learning rate (seed §4.1)
 
 
 def add_arguments(parser) -> None:
@@ -35,6 +38,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--assist-vertical-timeconst", type=float, default=None, metavar="S",
                         help="time constant (s) of the assist's vertical axis (default: --assist-timeconst); "
                              "a soft one, e.g. 0.2, lets the floor carry the weight")
+    parser.add_argument("--video", action="store_true",
+                        help="also write NN_<motion>.gif, simulated (left) next to the reference (right), "
+                             "at the motion's frame rate; needs offscreen OpenGL (MUJOCO_GL=egl or osmesa)")
 
 
 def _stem(index: int, name: str) -> str:
@@ -43,8 +49,27 @@ def _stem(index: int, name: str) -> str:
     return f"{index:02d}_{safe}"
 
 
+def write_videos(results, stems, out) -> list:
+    """One side-by-side GIF per result (``<stem>.gif``) at its frame rate; returns the paths."""
+    import numpy as np  # noqa: PLC0415
+
+    from eval.video import write_side_by_side_gif  # noqa: PLC0415
+    from humos_sim.body import Identity, load_body  # noqa: PLC0415
+
+    paths = []
+    for result, stem in zip(results, stems):
+        times = result.arrays["frame_times"]
+        fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else VIDEO_FPS
+        body = load_body(Identity.from_dict(result.identity))
+        paths.append(write_side_by_side_gif(body, result.arrays["qpos"], result.arrays["ref_qpos"],
+                                            out / f"{stem}.gif", fps=fps))
+    return paths
+
+
 def run(args) -> int:
     import json  # noqa: PLC0415
+    import os  # noqa: PLC0415
+    import sys  # noqa: PLC0415
     from pathlib import Path  # noqa: PLC0415
 
     from tqdm import tqdm  # noqa: PLC0415
@@ -58,6 +83,8 @@ def run(args) -> int:
 
     if args.cycles < 1:
         raise InputError(f"option '--cycles': expected an integer >= 1, got {args.cycles}")
+    if args.video:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering, set before mujoco loads
     identity = Identity.parse(args.identity)
     motions = [repeat_cycles(load_motion(m), args.cycles) for m in args.motions]
     config = TrackConfig(assist=args.assist, feedforward=args.feedforward, gain_scale=args.gain_scale,
@@ -68,10 +95,21 @@ def run(args) -> int:
     with tqdm(total=len(motions), desc="tracking", unit="motion", disable=None) as bar:
         results = tracker.track([(m, identity) for m in motions], progress=bar.update)
     summary = {"items": []}
-    for k, (spec, result) in enumerate(zip(args.motions, results)):
-        result.save(out / _stem(k, result.motion or spec))
+    stems = [_stem(k, result.motion or spec) for k, (spec, result) in enumerate(zip(args.motions, results))]
+    for stem, result in zip(stems, results):
+        result.save(out / stem)
         summary["items"].append(result.item_dict())
     atomic_write_bytes(out / "track.json", json.dumps(summary, indent=2).encode())
+    code = 0
+    if args.video:
+        import mujoco  # noqa: PLC0415
+
+        try:
+            write_videos(results, stems, out)
+        except (RuntimeError, mujoco.FatalError) as exc:  # no offscreen OpenGL context here
+            print(f"humos-sim track: videos not written, no offscreen OpenGL ({exc}); "
+                  "set MUJOCO_GL=egl or osmesa", file=sys.stderr)
+            code = 1
     if args.json:
         print_json(summary)
     else:
@@ -81,4 +119,4 @@ def run(args) -> int:
             print(f"{status} {item['motion']}: MPJPE {mpjpe}, residual "
                   f"{item['residual_force_pct_bw'] or 0:.1f} % body weight {item['failure_reason']}")
         print(f"wrote {len(results)} results to {out}")
-    return 0
+    return code

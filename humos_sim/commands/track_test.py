@@ -2,6 +2,8 @@
 
 import json
 
+import numpy as np
+
 from humos_sim import cli
 from tracking.result import TrackResult
 
@@ -23,6 +25,27 @@ def test_track_json_and_files(tmp_path, capsys, adult_male_body):
     assert result.metrics.success and result.config["assist"] is True
     assert result.config["assist_vertical_timeconst"] is None
     assert (out / "01_deepmimic_walk.json").is_file()
+
+
+def _gif_frames(path) -> tuple[list, int]:
+    from PIL import Image, ImageSequence  # noqa: PLC0415
+
+    with Image.open(path) as gif:
+        return [np.asarray(f.convert("RGB"), dtype=float) for f in ImageSequence.Iterator(gif)], gif.info["duration"]
+
+
+def test_track_video_shows_the_fall(tmp_path, adult_male_body):
+    """Unassisted, the adult male falls during the walk: the GIF's halves (simulated, reference)
+    start as one picture and end apart, one GIF frame per result frame at the clip's 30 fps."""
+    out = tmp_path / "track"
+    assert cli.main(["track", "deepmimic:walk", "--identity", "adult-male", "--out", str(out), "--video"]) == 0
+    result = TrackResult.load(out / "00_deepmimic_walk.npz")
+    assert not result.success
+    frames, duration_ms = _gif_frames(out / "00_deepmimic_walk.gif")
+    assert len(frames) == len(result.arrays["frame_times"]) and duration_ms == 30  # GIF's 10 ms steps
+    half = frames[0].shape[1] // 2
+    first, last = (np.abs(f[:, :half] - f[:, half:]).mean() for f in (frames[0], frames[-1]))
+    assert first < 0.5 < 5.0 < last
 
 
 def test_track_bad_input(tmp_path, capsys):
