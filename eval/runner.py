@@ -260,5 +260,5 @@ def run_evaluation(config: EvalConfig, out: str | Path, progress: bool = True) -
     rows = [row for key, row in read_items(out).items() if key in planned]
     from eval.tables import write_tables  # noqa: PLC0415
 
-    write_tables(rows, out)
+    write_tables(rows, out, order=config.methods)
     return rows

@@ -7,6 +7,7 @@ import csv
 import io
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 from humos_sim.io import atomic_write_bytes
@@ -39,13 +40,17 @@ def _fmt(v) -> str:
     return "–" if v is None else f"{v:.2f}"
 
 
-def group_means(rows: list[dict], keys: list[str], by: str = "method") -> dict[str, dict[str, float | None]]:
-    groups: dict[str, list[dict]] = {}
+def group_means(rows: list[dict], keys: list[str], by: str = "method",
+                order: Sequence[str] = ()) -> dict[str, dict[str, float | None]]:
+    """Mean of each key per group of ok rows; groups named in ``order`` come first, in that order."""
+    groups: dict[str, list[dict]] = {name: [] for name in order}
     for r in rows:
         if r.get("status") == "ok":
             groups.setdefault(r[by], []).append(r)
     out = {}
     for name, rs in groups.items():
+        if not rs:
+            continue
         means = {}
         for k in keys:
             vals = [r.get(k) for r in rs]
@@ -81,18 +86,21 @@ def simulation_title(rows: list[dict]) -> str:
     return f"Simulation (MuJoCo PD tracking; vertical assist time constant {', '.join(f'{t:g}' for t in soft)} s)"
 
 
-def build_tables(rows: list[dict]) -> dict[str, str]:
+def build_tables(rows: list[dict], order: Sequence[str] = ()) -> dict[str, str]:
+    """The markdown tables, one row per method (those in ``order`` first, in that order)."""
+    def means(keys):
+        return group_means(rows, keys, order=order)
+
     kin = [c[0] for c in KINEMATIC_COLUMNS]
     tables = {"tab1": markdown_table("Tab. 1 — kinematic physics metrics (seed format)",
-                                     group_means(rows, kin), KINEMATIC_COLUMNS)}
-    ablations = {k: v for k, v in group_means(rows, kin).items() if k.startswith("humos")}
+                                     means(kin), KINEMATIC_COLUMNS)}
+    ablations = {k: v for k, v in means(kin).items() if k.startswith("humos")}
     if len(ablations) > 1:
         tables["tab3"] = markdown_table("Tab. 3 — ablations", ablations, KINEMATIC_COLUMNS)
     if any("sim_unassisted_success" in r for r in rows):
-        tables["sim"] = markdown_table(simulation_title(rows), group_means(rows, [c[0] for c in SIM_COLUMNS]),
-                                       SIM_COLUMNS)
+        tables["sim"] = markdown_table(simulation_title(rows), means([c[0] for c in SIM_COLUMNS]), SIM_COLUMNS)
     tables["crosscheck"] = markdown_table("Cross-check: analytic ZMP vs inverse dynamics vs simulator",
-                                          group_means(rows, [c[0] for c in CROSSCHECK_COLUMNS]), CROSSCHECK_COLUMNS)
+                                          means([c[0] for c in CROSSCHECK_COLUMNS]), CROSSCHECK_COLUMNS)
     failed = [r for r in rows if r.get("status") != "ok"]
     if failed:
         tables["failures"] = "### Failed items\n\n" + "\n".join(
@@ -100,8 +108,9 @@ def build_tables(rows: list[dict]) -> dict[str, str]:
     return tables
 
 
-def write_tables(rows: list[dict], out: str | Path) -> dict[str, str]:
-    """results.csv (one row per item, sorted by key), summary.json and tables.md."""
+def write_tables(rows: list[dict], out: str | Path, order: Sequence[str] = ()) -> dict[str, str]:
+    """results.csv (one row per item, sorted by key), summary.json and tables.md (methods in
+    ``order`` first, in that order: the order they were asked for)."""
     out = Path(out)
     rows = sorted(rows, key=lambda r: r["key"])
     fields = sorted({k for r in rows for k in r if k != "traceback"})
@@ -110,11 +119,11 @@ def write_tables(rows: list[dict], out: str | Path) -> dict[str, str]:
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_bytes(out / "results.csv", buf.getvalue().encode())
-    tables = build_tables(rows)
+    tables = build_tables(rows, order)
     summary = {
         "items": len(rows), "failed": sum(r.get("status") != "ok" for r in rows),
         "by_method": group_means(rows, [c[0] for c in KINEMATIC_COLUMNS] + [c[0] for c in SIM_COLUMNS]
-                                 + [c[0] for c in CROSSCHECK_COLUMNS]),
+                                 + [c[0] for c in CROSSCHECK_COLUMNS], order=order),
     }
     atomic_write_bytes(out / "summary.json", json.dumps(summary, indent=2).encode())
     atomic_write_bytes(out / "tables.md", "\n".join(tables.values()).encode())

@@ -8,10 +8,12 @@ and ``run(args) -> int``; modules are imported only when their subcommand runs, 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
 
+from humos_sim.commands._common import json_stdout
 from humos_sim.errors import InputError
 
 COMMANDS: dict[str, str] = {
@@ -44,7 +46,7 @@ def available_commands() -> dict[str, str]:
 
 
 def build_parser(argv: list[str]) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="humos-sim", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="humos-sim", description=__doc__.splitlines()[0].replace("``", ""))
     parser.add_argument("--smpl-model-dir", metavar="DIR", default=None,
                         help="folder with SMPL/SMPL-H model files for smpl identities (optional extra; "
                         "also $HUMOS_SIM_SMPL_DIR)")
@@ -70,7 +72,8 @@ def main(argv: list[str] | None = None) -> int:
 
             set_model_dir(args.smpl_model_dir)  # checks the folder (InputError)
             os.environ[MODEL_DIR_ENV] = str(args.smpl_model_dir)  # for worker processes
-        return int(_command_module(args.command).run(args) or 0)
+        with json_stdout() if getattr(args, "json", False) else contextlib.nullcontext():
+            return int(_command_module(args.command).run(args) or 0)
     except InputError as exc:
         print(f"humos-sim {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import sys
+from collections.abc import Iterator
 
 # What a MOTION argument may be (``humos_sim.data.load_motion``).
 MOTION_HELP = "deepmimic:<clip>, a .npz (ours or AMASS), a DeepMimic .txt, a .bvh or a .npy of joint positions"
@@ -16,5 +19,21 @@ def add_identity_argument(parser, required: bool = True, default: str | None = N
     )
 
 
+_json_stream = None  # the real stdout while ``json_stdout`` is active
+
+
+@contextlib.contextmanager
+def json_stdout() -> Iterator[None]:
+    """Keep stdout for ``print_json`` alone: whatever else is printed meanwhile goes to stderr
+    (warp prints its start-up banner and kernel-cache lines to stdout when it first loads)."""
+    global _json_stream  # noqa: PLW0603
+    _json_stream = sys.stdout
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        _json_stream = None
+
+
 def print_json(obj) -> None:
-    print(json.dumps(obj, indent=2))
+    print(json.dumps(obj, indent=2), file=_json_stream or sys.stdout)

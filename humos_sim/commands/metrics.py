@@ -16,6 +16,7 @@ from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print
 VARIANTS = ("standard", "humos")
 RESOLUTIONS = ("full", "low")
 MASS_MODELS = ("vertices", "segments")
+MASS_MODEL_WORDS = {"vertices": "vertex masses", "segments": "segment mass points"}
 
 
 def add_arguments(parser) -> None:
@@ -74,7 +75,7 @@ def run(args) -> int:
         print_json(out)
         return 0
     print(f"{motion.name or args.motion} on {identity.label} ({args.resolution} mesh, "
-          f"{args.variant} ZMP, {args.mass_model} masses)")
+          f"{args.variant} ZMP, {MASS_MODEL_WORDS[args.mass_model]})")
     for key in ("penetrate_cm", "float_cm", "skate_pct", "dyn_stability_pct", "bos_dist_cm"):
         print(f"  {key:18s} {out[key]:8.3f}")
     if args.per_frame:

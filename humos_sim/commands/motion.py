@@ -15,10 +15,9 @@ our format or AMASS layout, a DeepMimic ``.txt``, a ``.bvh``, a ``.npy`` of join
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from humos_sim.commands._common import MOTION_HELP
+from humos_sim.commands._common import MOTION_HELP, print_json
 
 
 def add_arguments(parser) -> None:
@@ -110,7 +109,7 @@ def run(args) -> int:
 
             info["bvh"] = describe(read_bvh(args.motion))
         if args.json:
-            print(json.dumps(info, indent=2))
+            print_json(info)
         else:
             text = (f"{motion.name or args.motion}: {info['frames']} frames at {info['fps']:.3f} fps, "
                     f"{info['duration_s']:.3f} s, mean root speed {info['mean_root_speed_mps']:.3f} m/s")

@@ -117,6 +117,7 @@ def run(args) -> int:
             status = "ok  " if item["success"] else "FAIL"
             mpjpe = "n/a" if item["mpjpe_mm"] is None else f"{item['mpjpe_mm']:.1f} mm"
             print(f"{status} {item['motion']}: MPJPE {mpjpe}, residual "
-                  f"{item['residual_force_pct_bw'] or 0:.1f} % body weight {item['failure_reason']}")
+                  f"{item['residual_force_pct_bw'] or 0:.1f} % body weight"
+                  + (f"; {item['failure_reason']}" if item["failure_reason"] else ""))
         print(f"wrote {len(results)} results to {out}")
     return code
