@@ -10,8 +10,15 @@ For one (motion, body) pair, on the motion's own frames (one time base; interior
   the same central differences (``mj_differentiatePos``), constraints off, ``mj_inverse``;
   the free joint's six components of ``qfrc_inverse`` are the wrench the ground must supply.
 - **C**: the simulated CoP from floor contact forces during PD tracking (``tracking``),
-  on frames where the body tracks well.
+  on frames where the body tracks well (A - C is then the reference's physics gap).
 - **D**: the HUMOS pressure-heuristic CoP estimate (``humos_sim.physics.center_of_pressure``).
+- **E**: A's formula and masses on the *simulated* motion (the tracked configuration of each
+  frame). With the floor the only contact and no assist, E = C is an identity of rigid-body
+  dynamics (joint torques, damping and armature are internal), so E - C measures what the analytic
+  ZMP misses of the simulator's contact forces: the finite differences, nothing else. It is
+  compared on every frame where the simulated floor carries weight, fall or not. The frames must
+  be physics steps (an fps dividing 1 / timestep, e.g. 250 Hz for the 2 ms step), else E is
+  undefined: the frame samples would be unevenly spaced in time.
 """
 
 from __future__ import annotations
@@ -26,12 +33,14 @@ from humos_sim.physics import center_of_pressure, zmp
 
 MIN_SUPPORT_FRACTION = 0.05  # ours: B's vertical ground force below 5 % of body weight = no support
 TRACKING_OK_M = 0.05  # ours: C is compared only where the mean body-position error is < 5 cm
-STAT_KEYS = {
-    "zmp_vs_inverse_dynamics_mm": ("A", "B"),
-    "vertex_zmp_vs_inverse_dynamics_mm": ("A_vertex", "B"),
-    "zmp_vs_sim_cop_mm": ("A", "C"),
-    "estimated_cop_vs_sim_cop_mm": ("D", "C"),
-    "humos_variant_vs_inverse_dynamics_mm": ("A_humos", "B"),
+STEP_TOLERANCE_S = 1e-9  # ours: frame times within this of their nominal i / fps are physics steps
+STAT_KEYS = {  # name -> (point, point, frames: "reference" = B and D see support, "simulated" = C does)
+    "zmp_vs_inverse_dynamics_mm": ("A", "B", "reference"),
+    "vertex_zmp_vs_inverse_dynamics_mm": ("A_vertex", "B", "reference"),
+    "zmp_vs_sim_cop_mm": ("A", "C", "reference"),
+    "estimated_cop_vs_sim_cop_mm": ("D", "C", "reference"),
+    "humos_variant_vs_inverse_dynamics_mm": ("A_humos", "B", "reference"),
+    "sim_zmp_vs_sim_cop_mm": ("E", "C_all", "simulated"),
 }
 
 
@@ -44,18 +53,21 @@ class CrossCheck:
     supported: np.ndarray  # (N,) bool: B carries weight and D sees ground support
     fps: float
     footprints: np.ndarray | None = None  # (K, 3) posed vertices below BOS_HEIGHT, all frames (plots)
+    sim_supported: np.ndarray | None = None  # (N,) bool: the simulated floor carries weight
 
-    def distances_mm(self, a: str, b: str) -> np.ndarray:
+    def distances_mm(self, a: str, b: str, frames: str = "reference") -> np.ndarray:
+        """|a - b| in mm on the supported frames (``frames``: "reference" or "simulated")."""
         d = np.linalg.norm(self.points[a] - self.points[b], axis=1) * 1e3
-        return d[self.supported & np.isfinite(d)]
+        mask = self.supported if frames == "reference" else self.sim_supported
+        return d[mask & np.isfinite(d)]
 
     def statistics(self) -> dict[str, dict[str, float | int]]:
         out = {}
-        for key, (a, b) in STAT_KEYS.items():
+        for key, (a, b, frames) in STAT_KEYS.items():
             if a not in self.points or b not in self.points:
                 out[key] = {"median": None, "p90": None, "max": None, "frames": 0}
                 continue
-            d = self.distances_mm(a, b)
+            d = self.distances_mm(a, b, frames)
             out[key] = {
                 "median": float(np.median(d)) if d.size else None,
                 "p90": float(np.percentile(d, 90)) if d.size else None,
@@ -151,9 +163,24 @@ def analytic_points(body, motion) -> tuple[dict[str, np.ndarray], np.ndarray, np
     return out, supported.numpy()[1:-1], _footprints(posed.vertices.numpy())
 
 
-def crosscheck(body, motion, model=None, sim_cop: np.ndarray | None = None,
-               sim_error: np.ndarray | None = None) -> CrossCheck:
-    """A, A', B, D (and C when ``sim_cop`` (T, 2) with ``sim_error`` (T,) m are given).
+def simulated_zmp(body, result, fps: float) -> np.ndarray:
+    """E: the analytic ZMP (A's formula, six-point segment masses) of the configurations a
+    ``TrackResult`` simulated, on the interior frames (N, 2); NaN where undefined, everywhere
+    when the frames are not evenly spaced physics steps."""
+    from mjcf.convert import NQ, qpos_to_rotations  # noqa: PLC0415
+
+    times = np.asarray(result.arrays["frame_times"], dtype=np.float64)
+    if np.abs(times - times[0] - np.arange(len(times)) / fps).max() > STEP_TOLERANCE_S:
+        return np.full((len(times) - 2, 2), np.nan)
+    root, rotations = qpos_to_rotations(np.asarray(result.arrays["qpos"])[:, :NQ])
+    posed = body.pose(torch.as_tensor(root), torch.as_tensor(rotations))
+    res = zmp(body.posed_mass_points(posed), body.mass_point_masses.reshape(-1), fps)
+    return np.where(res.valid.numpy()[:, None], res.zmp.numpy(), np.nan)
+
+
+def crosscheck(body, motion, model=None, sim=None) -> CrossCheck:
+    """A, A', B, D, and C and E when ``sim``, the unassisted ``TrackResult`` of ``motion``
+    (``simulate``), is given.
 
     ``motion`` should be grounded for ``body`` (``humos_sim.data.preprocess.ground``).
     """
@@ -167,28 +194,28 @@ def crosscheck(body, motion, model=None, sim_cop: np.ndarray | None = None,
     carried = force[:, 2] > MIN_SUPPORT_FRACTION * body.total_mass * GRAVITY
     pts["B"][~carried] = np.nan  # the ground cannot pull: no ZMP without a vertical load
     supported = carried & d_supported
-    if sim_cop is not None:
-        c = np.asarray(sim_cop, dtype=np.float64)[1:-1].copy()
-        ok = np.asarray(sim_error)[1:-1] < TRACKING_OK_M
-        c[~ok] = np.nan
-        pts["C"] = c
+    sim_supported = None
+    if sim is not None:
+        if sim.config.get("assist"):
+            raise ValueError("crosscheck: C and E need an unassisted simulation (the assist is not a floor force)")
+        cop = np.asarray(sim.arrays["cop"], dtype=np.float64)
+        if len(cop) != motion.num_frames:
+            raise ValueError(f"crosscheck: the simulation has {len(cop)} frames, the motion {motion.num_frames}")
+        pts["C_all"] = cop[1:-1]
+        tracked = np.asarray(sim.arrays["joint_error_m"]).mean(-1)[1:-1] < TRACKING_OK_M
+        pts["C"] = np.where(tracked[:, None], pts["C_all"], np.nan)
+        pts["E"] = simulated_zmp(body, sim, motion.fps)
+        sim_supported = np.asarray(sim.arrays["ground_force"])[1:-1, 2] > MIN_SUPPORT_FRACTION * body.total_mass * GRAVITY
     return CrossCheck(frames=np.arange(1, motion.num_frames - 1), points=pts, supported=supported,
-                      fps=motion.fps, footprints=footprints)
+                      fps=motion.fps, footprints=footprints, sim_supported=sim_supported)
 
 
-def simulated_cop(body, motion, assist: bool = False, assist_vertical_timeconst: float | None = None
-                  ) -> tuple[np.ndarray, np.ndarray, object]:
-    """C: PD-track ``motion`` with ``body``'s humanoid (``tracking``; the assist's vertical time
-    constant as ``TrackConfig``'s) and return the simulated CoP per frame (T, 2), the mean joint
-    position error per frame (T,) in m, and the ``TrackResult``. Frames after a fall or without
-    ground support are NaN / excluded later."""
+def simulate(body, motion, assist: bool = False, assist_vertical_timeconst: float | None = None):
+    """PD-track ``motion`` with ``body``'s humanoid (``tracking``, CPU backend; the assist's
+    vertical time constant as ``TrackConfig``'s) and return its ``TrackResult``, whose unassisted
+    arrays give C and E."""
     from tracking import TrackConfig, track  # noqa: PLC0415
 
     # the CPU backend explicitly: evaluation figures must not depend on the host's GPU
     config = TrackConfig(assist=assist, assist_vertical_timeconst=assist_vertical_timeconst)
-    result = track([(motion, body.identity)], config, backend="mujoco")[0]
-    cop = np.asarray(result.arrays["cop"], dtype=np.float64)
-    error = np.asarray(result.arrays["joint_error_m"], dtype=np.float64).mean(-1)
-    if len(cop) != motion.num_frames:
-        raise ValueError(f"tracking returned {len(cop)} frames for a {motion.num_frames}-frame motion")
-    return cop, error, result
+    return track([(motion, body.identity)], config, backend="mujoco")[0]

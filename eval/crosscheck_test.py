@@ -82,3 +82,24 @@ def test_static_stance_simulated_cop_is_com_projection(adult_male_body):
     assert max(errors) < 2e-3
     reference = _com(body)[:2]
     assert np.linalg.norm(result.arrays["cop"][settled] - reference, axis=1).max() < 0.01
+
+
+def test_analytic_zmp_of_the_simulated_walk_is_its_contact_cop(adult_male_body):
+    """E = C: A's formula and masses on the configurations MuJoCo simulated give the CoP of the
+    simulator's floor forces, before and after the fall (unassisted walk at 250 Hz, every frame a
+    2 ms physics step; measured median 0.5 mm, p90 4.8 mm over 205 supported frames). At 240 Hz
+    the frames are not physics steps and E is undefined."""
+    from eval.crosscheck import simulate, smooth_resample
+
+    body = adult_male_body
+    motion = ground(smooth_resample(load_motion("deepmimic:walk"), 250.0), body)
+    sim = simulate(body, motion)
+    assert not sim.success  # falls at ~0.76 s: the identity holds lying down as well
+    stats = crosscheck(body, motion, sim=sim).statistics()
+    e_c, a_c = stats["sim_zmp_vs_sim_cop_mm"], stats["zmp_vs_sim_cop_mm"]
+    assert e_c["frames"] > 150 and e_c["median"] < 2.0 and e_c["p90"] < 10.0, e_c
+    assert a_c["frames"] < e_c["frames"] / 2 and a_c["median"] > 20 * e_c["median"]  # the tracking gap
+    off_steps = ground(smooth_resample(load_motion("deepmimic:walk"), 240.0), body)
+    assert crosscheck(body, off_steps, sim=simulate(body, off_steps)).statistics()["sim_zmp_vs_sim_cop_mm"]["frames"] == 0
+    with pytest.raises(ValueError, match="unassisted"):
+        crosscheck(body, motion, sim=simulate(body, motion, assist=True))

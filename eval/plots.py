@@ -58,6 +58,29 @@ def plot_timeseries(result, path: str | Path, title: str = "") -> None:
     _save(plt, fig, path)
 
 
+SIM_STYLE = {
+    "C_all": dict(color="C3", lw=2.2, alpha=0.6, label="C: simulated CoP (floor contact forces)"),
+    "E": dict(color="k", lw=1.0, label="E: analytic ZMP of the simulated motion"),
+}
+
+
+def plot_simulated(result, path: str | Path, title: str = "") -> None:
+    """x and y over time of E and C on the frames the simulated floor carries weight: the
+    rigid-body identity E = C, fall or not."""
+    plt, (fig, axes) = _figure(2, 1, figsize=(9, 5), sharex=True)
+    t = result.frames / result.fps
+    for k, ax in enumerate(axes):
+        for name, style in SIM_STYLE.items():
+            ax.plot(t, np.where(result.sim_supported, result.points[name][:, k], np.nan), **style)
+        ax.set_ylabel(f"{'xy'[k]} (m)")
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    _save(plt, fig, path)
+
+
 def plot_topdown(result, path: str | Path, title: str = "") -> None:
     """Top-down view: footprints (low vertices), ZMP and CoP paths."""
     from eval.metrics import BOS_HEIGHT  # noqa: PLC0415

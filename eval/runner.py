@@ -22,7 +22,6 @@ import os
 import traceback
 from pathlib import Path
 
-import numpy as np
 
 from humos_sim.constants import LEARNING_FPS
 from humos_sim.errors import InputError
@@ -157,10 +156,10 @@ def kinematic_metrics(body, motion) -> dict[str, float]:
     return motion_metrics(motion, body, mass_model="segments").summary()
 
 
-def crosscheck_stats(body, motion, sim_cop=None, sim_error=None) -> dict[str, float | None]:
+def crosscheck_stats(body, motion, sim=None) -> dict[str, float | None]:
     from eval.crosscheck import crosscheck  # noqa: PLC0415
 
-    stats = crosscheck(body, motion, sim_cop=sim_cop, sim_error=sim_error).statistics()
+    stats = crosscheck(body, motion, sim=sim).statistics()
     return {f"cc_{k}_median": v["median"] for k, v in stats.items()} | {
         f"cc_{k}_p90": v["p90"] for k, v in stats.items()}
 
@@ -169,35 +168,34 @@ SIM_KEYS = ("success", "time_to_fall_s", "mpjpe_mm", "mpjpe_root_relative_mm", "
             "residual_force_pct_bw", "residual_torque_mean_nm", "floor_support_pct_bw", "torque_rms_nm")
 
 
-def simulation_metrics(body, motion, assist_vertical_timeconst: float | None = None
-                       ) -> tuple[dict, np.ndarray, np.ndarray]:
+def simulation_metrics(body, motion, assist_vertical_timeconst: float | None = None) -> tuple[dict, object]:
     """Tracking metrics unassisted and assisted (``sim_unassisted_*``, ``sim_assisted_*``; the
-    assist's vertical time constant as ``EvalConfig``'s), and the unassisted simulated CoP and
-    tracking error per frame (for the cross-check's C)."""
-    from eval.crosscheck import simulated_cop  # noqa: PLC0415
+    assist's vertical time constant as ``EvalConfig``'s), and the unassisted ``TrackResult``
+    (for the cross-check's C and E)."""
+    from eval.crosscheck import simulate  # noqa: PLC0415
 
     row = {}
-    cop = error = None
+    unassisted = None
     for assist in (False, True):
-        c, e, result = simulated_cop(body, motion, assist=assist,
-                                     assist_vertical_timeconst=assist_vertical_timeconst if assist else None)
+        result = simulate(body, motion, assist=assist,
+                          assist_vertical_timeconst=assist_vertical_timeconst if assist else None)
         if not assist:
-            cop, error = c, e
+            unassisted = result
         metrics = result.metrics.to_dict()
         prefix = "sim_assisted_" if assist else "sim_unassisted_"
         row.update({prefix + k: metrics[k] for k in SIM_KEYS})
         row[prefix + "failure_reason"] = metrics["failure_reason"]
     row["sim_assisted_vertical_timeconst_s"] = assist_vertical_timeconst
-    return row, cop, error
+    return row, unassisted
 
 
 def evaluate_item(body, motion, config: EvalConfig) -> dict:
     row = dict(kinematic_metrics(body, motion))
-    sim_cop = sim_error = None
+    sim = None
     if config.simulate:
-        sim, sim_cop, sim_error = simulation_metrics(body, motion, config.assist_vertical_timeconst)
-        row.update(sim)
-    row.update(crosscheck_stats(body, motion, sim_cop, sim_error))
+        sim_row, sim = simulation_metrics(body, motion, config.assist_vertical_timeconst)
+        row.update(sim_row)
+    row.update(crosscheck_stats(body, motion, sim))
     return row
 
 

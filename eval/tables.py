@@ -28,6 +28,7 @@ CROSSCHECK_COLUMNS = [
     ("cc_humos_variant_vs_inverse_dynamics_mm_median", "‖A_humos−B‖ median (mm)"),
     ("cc_zmp_vs_sim_cop_mm_median", "‖A−C‖ median (mm)"),
     ("cc_estimated_cop_vs_sim_cop_mm_median", "‖D−C‖ median (mm)"),
+    ("cc_sim_zmp_vs_sim_cop_mm_median", "‖E−C‖ median (mm)"),
 ]
 
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
 from humos_sim.io import atomic_write_bytes
 
-DEFAULT_FPS = 240.0  # A-B differencing error is O(h^2): 0.02 mm median on the run at 240 Hz
+# A divisor of the 500 Hz physics rate (TrackConfig.timestep, 2 ms), so each frame is a physics
+# step and E is defined; A-B's differencing error is O(h^2): 0.02 mm median on the run at 240 Hz.
+DEFAULT_FPS = 250.0
 
 
 def add_arguments(parser) -> None:
@@ -13,21 +15,23 @@ def add_arguments(parser) -> None:
     add_identity_argument(parser)
     parser.add_argument("--out", help="folder for per-frame arrays (npz), statistics and plots")
     parser.add_argument("--fps", type=float, default=DEFAULT_FPS,
-                        help=f"time base for all four quantities (default {DEFAULT_FPS:g}; cubic-spline "
-                        "resampling in qpos space; 0 keeps the motion's own frames)")
-    parser.add_argument("--no-sim", action="store_true", help="skip C (the simulated CoP from tracking)")
+                        help=f"time base for every quantity (default {DEFAULT_FPS:g}; cubic-spline resampling in "
+                        "qpos space; 0 keeps the motion's own frames; E needs a divisor of 500)")
+    parser.add_argument("--no-sim", action="store_true",
+                        help="skip C and E (the simulated CoP, and the analytic ZMP of the simulated motion)")
     parser.add_argument("--json", action="store_true", help="print the statistics as JSON")
 
 
 def run(args) -> int:
     import io  # noqa: PLC0415
     import json  # noqa: PLC0415
+    import sys  # noqa: PLC0415
     from pathlib import Path  # noqa: PLC0415
 
     import numpy as np  # noqa: PLC0415
 
-    from eval.crosscheck import crosscheck, simulated_cop, smooth_resample  # noqa: PLC0415
-    from eval.plots import plot_timeseries, plot_topdown  # noqa: PLC0415
+    from eval.crosscheck import crosscheck, simulate, smooth_resample  # noqa: PLC0415
+    from eval.plots import plot_simulated, plot_timeseries, plot_topdown  # noqa: PLC0415
     from humos_sim.body import Identity, load_body  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.data.preprocess import ground  # noqa: PLC0415
@@ -40,10 +44,11 @@ def run(args) -> int:
     if args.fps:
         motion = smooth_resample(motion, args.fps)
     motion = ground(motion, body)
-    sim = simulated_cop(body, motion) if not args.no_sim else None
-    result = crosscheck(body, motion, sim_cop=None if sim is None else sim[0],
-                        sim_error=None if sim is None else sim[1])
+    result = crosscheck(body, motion, sim=None if args.no_sim else simulate(body, motion))
     stats = result.statistics()
+    if not args.no_sim and not stats["sim_zmp_vs_sim_cop_mm"]["frames"]:
+        print(f"humos-sim crosscheck: E is undefined at {motion.fps:g} fps: its frames are not physics "
+              "steps (--fps must divide 500)", file=sys.stderr)
     if args.out:
         out = Path(args.out)
         buf = io.BytesIO()
@@ -53,6 +58,8 @@ def run(args) -> int:
         title = f"{args.motion} / {body.identity.label}"
         plot_timeseries(result, out / "zmp_cop_timeseries.png", title)
         plot_topdown(result, out / "zmp_cop_topdown.png", title)
+        if "E" in result.points:
+            plot_simulated(result, out / "zmp_cop_simulated.png", title)
     if args.json:
         print_json(stats)
     else:

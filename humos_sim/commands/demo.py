@@ -14,7 +14,7 @@ DEMO_IDENTITIES = ("adult-male", "adult-female", "tall-male", "short-female", "h
 QUICK_IDENTITIES = ("adult-female", "heavy-male")
 DEMO_SECONDS = 3.0  # ours: clip length cap, keeps the full demo within ~5 min on 2 cores
 QUICK_SECONDS = 1.0  # ours: CI's demo (< 1 min)
-CROSSCHECK_FPS = 240.0  # the crosscheck CLI's default time base (A-B differencing error 0.02 mm)
+CROSSCHECK_FPS = 250.0  # the crosscheck CLI's default time base (frames on 2 ms physics steps)
 VIDEO_FPS = 20.0  # the seed's learning frame rate (§4.1): the tracked clips are at 20 fps
 
 
@@ -52,7 +52,7 @@ def crosscheck_figures(out, clip: str, identity: str) -> list:
 def tracking_video(out, clip: str, identity: str, seconds: float) -> list:
     """GIF of the assisted simulation (left) next to the reference (right), or [] with a note
     when no offscreen OpenGL is available (MUJOCO_GL=egl or osmesa)."""
-    from eval.crosscheck import simulated_cop  # noqa: PLC0415
+    from eval.crosscheck import simulate  # noqa: PLC0415
     from eval.video import write_side_by_side_gif  # noqa: PLC0415
     from humos_sim.body import load_body  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
@@ -62,7 +62,7 @@ def tracking_video(out, clip: str, identity: str, seconds: float) -> list:
     motion = resample(load_motion(clip), VIDEO_FPS)
     frames = int(seconds * VIDEO_FPS) + 1
     motion = motion.replace(root_translation=motion.root_translation[:frames], rotations=motion.rotations[:frames])
-    _, _, result = simulated_cop(body, motion, assist=True)
+    result = simulate(body, motion, assist=True)
     path = out / "tracking.gif"
     write_side_by_side_gif(body, result.arrays["qpos"], result.arrays["ref_qpos"], path, fps=VIDEO_FPS)
     return [(path, f"{clip} / {identity}: simulated (left, assisted PD tracking) vs reference (right)")]
@@ -89,7 +89,8 @@ def run(args) -> int:
     notes = [f"Clips: {', '.join(config.motions)} (first {config.max_seconds:g} s, 20 fps); identities: "
              f"{', '.join(config.identities)}; methods: {', '.join(config.methods)}.",
              "Dyn. Stability and the ZMP use the six-point segment mass model (the MJCF's); "
-             "A = analytic ZMP, B = inverse-dynamics ZMP (mj_inverse), C = simulated CoP, D = HUMOS CoP estimate."]
+             "A = analytic ZMP, B = inverse-dynamics ZMP (mj_inverse), C = simulated CoP, D = HUMOS CoP estimate, "
+             "E = A on the simulated motion (E = C is a rigid-body identity: E−C shows the finite differences)."]
     figures = crosscheck_figures(out, "deepmimic:walk", config.identities[0])
     if config.simulate:
         import mujoco  # noqa: PLC0415
