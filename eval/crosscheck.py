@@ -31,7 +31,7 @@ import torch
 from humos_sim.constants import GRAVITY
 from humos_sim.physics import center_of_pressure, zmp
 
-MIN_SUPPORT_FRACTION = 0.05  # ours: B's vertical ground force below 5 % of body weight = no support
+MIN_SUPPORT_FRACTION = 0.05  # ours: a vertical ground force (B's, the simulated) below 5 % of body weight = no support
 TRACKING_OK_M = 0.05  # ours: C is compared only where the mean body-position error is < 5 cm
 STEP_TOLERANCE_S = 1e-9  # ours: frame times within this of their nominal i / fps are physics steps
 STAT_KEYS = {  # name -> (point, point, frames: "reference" = B and D see support, "simulated" = C does)
@@ -191,7 +191,8 @@ def crosscheck(body, motion, model=None, sim=None) -> CrossCheck:
     pts, d_supported, footprints = analytic_points(body, motion)
     force, torque, point = inverse_dynamics_wrench(model, reference_qpos(motion), motion.fps)
     pts["B"] = ground_point_of_wrench(force, torque, point)
-    carried = force[:, 2] > MIN_SUPPORT_FRACTION * body.total_mass * GRAVITY
+    weight = body.total_mass * GRAVITY
+    carried = force[:, 2] > MIN_SUPPORT_FRACTION * weight
     pts["B"][~carried] = np.nan  # the ground cannot pull: no ZMP without a vertical load
     supported = carried & d_supported
     sim_supported = None
@@ -205,7 +206,7 @@ def crosscheck(body, motion, model=None, sim=None) -> CrossCheck:
         tracked = np.asarray(sim.arrays["joint_error_m"]).mean(-1)[1:-1] < TRACKING_OK_M
         pts["C"] = np.where(tracked[:, None], pts["C_all"], np.nan)
         pts["E"] = simulated_zmp(body, sim, motion.fps)
-        sim_supported = np.asarray(sim.arrays["ground_force"])[1:-1, 2] > MIN_SUPPORT_FRACTION * body.total_mass * GRAVITY
+        sim_supported = np.asarray(sim.arrays["ground_force"])[1:-1, 2] > MIN_SUPPORT_FRACTION * weight
     return CrossCheck(frames=np.arange(1, motion.num_frames - 1), points=pts, supported=supported,
                       fps=motion.fps, footprints=footprints, sim_supported=sim_supported)
 

@@ -100,6 +100,7 @@ def test_analytic_zmp_of_the_simulated_walk_is_its_contact_cop(adult_male_body):
     assert e_c["frames"] > 150 and e_c["median"] < 2.0 and e_c["p90"] < 10.0, e_c
     assert a_c["frames"] < e_c["frames"] / 2 and a_c["median"] > 20 * e_c["median"]  # the tracking gap
     off_steps = ground(smooth_resample(load_motion("deepmimic:walk"), 240.0), body)
-    assert crosscheck(body, off_steps, sim=simulate(body, off_steps)).statistics()["sim_zmp_vs_sim_cop_mm"]["frames"] == 0
+    off_stats = crosscheck(body, off_steps, sim=simulate(body, off_steps)).statistics()
+    assert off_stats["sim_zmp_vs_sim_cop_mm"]["frames"] == 0
     with pytest.raises(ValueError, match="unassisted"):
         crosscheck(body, motion, sim=simulate(body, motion, assist=True))

@@ -22,7 +22,6 @@ import os
 import traceback
 from pathlib import Path
 
-
 from humos_sim.constants import LEARNING_FPS
 from humos_sim.errors import InputError
 
