@@ -1,7 +1,6 @@
 """Acceptance of the body model and the mass model (issue 2)."""
 
 import numpy as np
-import pytest
 import torch
 import trimesh
 

@@ -38,13 +38,15 @@ def test_every_item_has_every_metric_or_a_reason(demo_dir):
             if row[prefix + "success"] == "False":
                 assert row[prefix + "failure_reason"] and float(row[prefix + "time_to_fall_s"]) >= 0
         assert math.isfinite(float(row["cc_zmp_vs_inverse_dynamics_mm_median"]))
+        assert math.isfinite(float(row["cc_sim_zmp_vs_sim_cop_mm_median"]))  # E - C at 20 fps
     tables = (demo_dir / "tables.md").read_text()
     assert "Tab. 1" in tables and "Simulation" in tables and "Cross-check" in tables
 
 
 def test_report_is_self_contained_and_renders(demo_dir, tmp_path):
     html = (demo_dir / "report.html").read_text()
-    assert "<table>" in html and html.count("data:image/") >= 2 and "src=\"http" not in html
+    assert "<table>" in html and html.count("data:image/") >= 3 and "src=\"http" not in html
+    assert "E = C" in html  # the analytic ZMP of the simulated walk against its contact CoP
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     assert chromium, "headless Chromium is needed for this test (Debian package 'chromium'; .ci/run installs it)"
     shot = tmp_path / "shot.png"

@@ -31,22 +31,28 @@ def demo_methods() -> tuple[str, ...]:
     return ("simple", "simple-g") + (("humos",) if default_model_file().is_file() else ())
 
 
-def crosscheck_figures(out, clip: str, identity: str) -> list:
-    """Cross-check plots of one item (240 Hz cubic-spline time base)."""
-    from eval.crosscheck import crosscheck, smooth_resample  # noqa: PLC0415
-    from eval.plots import plot_timeseries, plot_topdown  # noqa: PLC0415
+def crosscheck_figures(out, clip: str, identity: str, simulate: bool) -> list:
+    """Cross-check plots of one item (250 Hz cubic-spline time base); with ``simulate`` also C
+    and E from an unassisted simulation, and E against C over time."""
+    from eval.crosscheck import crosscheck, simulate as simulate_item, smooth_resample  # noqa: PLC0415
+    from eval.plots import plot_simulated, plot_timeseries, plot_topdown  # noqa: PLC0415
     from humos_sim.body import load_body  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.data.preprocess import ground  # noqa: PLC0415
 
     body = load_body(identity)
     motion = ground(smooth_resample(load_motion(clip), CROSSCHECK_FPS), body)
-    result = crosscheck(body, motion)
+    result = crosscheck(body, motion, sim=simulate_item(body, motion) if simulate else None)
     title = f"{clip} / {identity}"
-    ts, td = out / "crosscheck_timeseries.png", out / "crosscheck_topdown.png"
+    ts, td, sim = (out / f"crosscheck_{name}.png" for name in ("timeseries", "topdown", "simulated"))
     plot_timeseries(result, ts, title)
     plot_topdown(result, td, title)
-    return [(ts, f"ZMP and CoP over time, {title}"), (td, f"top-down: footprints, ZMP and CoP paths, {title}")]
+    figures = [(ts, f"ZMP and CoP over time, {title}"), (td, f"top-down: footprints, ZMP and CoP paths, {title}")]
+    if simulate:
+        plot_simulated(result, sim, title)
+        figures.append((sim, f"E = C: the analytic ZMP of the simulated motion on the simulator's contact CoP, "
+                             f"unassisted, fall included, {title}"))
+    return figures
 
 
 def tracking_video(out, clip: str, identity: str, seconds: float) -> list:
@@ -91,7 +97,7 @@ def run(args) -> int:
              "Dyn. Stability and the ZMP use the six-point segment mass model (the MJCF's); "
              "A = analytic ZMP, B = inverse-dynamics ZMP (mj_inverse), C = simulated CoP, D = HUMOS CoP estimate, "
              "E = A on the simulated motion (E = C is a rigid-body identity: E−C shows the finite differences)."]
-    figures = crosscheck_figures(out, "deepmimic:walk", config.identities[0])
+    figures = crosscheck_figures(out, "deepmimic:walk", config.identities[0], config.simulate)
     if config.simulate:
         import mujoco  # noqa: PLC0415
 
