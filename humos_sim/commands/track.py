@@ -14,8 +14,6 @@ import re
 from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
 from humos_sim.io import atomic_write_bytes
 
-VIDEO_FPS = 20.0  # frames/s of a one-frame result's GIF, the learning rate (seed §4.1)
-
 
 def add_arguments(parser) -> None:
     parser.add_argument("motions", nargs="+", metavar="MOTION",
@@ -55,11 +53,12 @@ def write_videos(results, stems, out) -> list:
 
     from eval.video import write_side_by_side_gif  # noqa: PLC0415
     from humos_sim.body import Identity, load_body  # noqa: PLC0415
+    from humos_sim.constants import LEARNING_FPS  # noqa: PLC0415
 
     paths = []
     for result, stem in zip(results, stems):
         times = result.arrays["frame_times"]
-        fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else VIDEO_FPS
+        fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else LEARNING_FPS
         body = load_body(Identity.from_dict(result.identity))
         paths.append(write_side_by_side_gif(body, result.arrays["qpos"], result.arrays["ref_qpos"],
                                             out / f"{stem}.gif", fps=fps))
