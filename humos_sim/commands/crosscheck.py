@@ -6,7 +6,8 @@ from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print
 from humos_sim.io import atomic_write_bytes
 
 # A divisor of the 500 Hz physics rate (TrackConfig.timestep, 2 ms), so each frame is a physics
-# step and E is defined; A-B's differencing error is O(h^2): 0.02 mm median on the run at 240 Hz.
+# step and E is defined; A-B's differencing error is O(h^2): median 0.007 mm on the walk, 0.15 mm
+# on the run at 250 Hz.
 DEFAULT_FPS = 250.0
 
 
