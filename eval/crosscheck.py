@@ -211,12 +211,14 @@ def crosscheck(body, motion, model=None, sim=None) -> CrossCheck:
                       fps=motion.fps, footprints=footprints, sim_supported=sim_supported)
 
 
-def simulate(body, motion, assist: bool = False, assist_vertical_timeconst: float | None = None):
+def simulate(body, motion, assist: bool = False, assist_vertical_timeconst: float | None = None,
+             feedforward: bool = False):
     """PD-track ``motion`` with ``body``'s humanoid (``tracking``, CPU backend; the assist's
-    vertical time constant as ``TrackConfig``'s) and return its ``TrackResult``, whose unassisted
-    arrays give C and E."""
+    vertical time constant and the inverse-dynamics feed-forward as ``TrackConfig``'s) and return
+    its ``TrackResult``, whose unassisted arrays give C and E."""
     from tracking import TrackConfig, track  # noqa: PLC0415
 
     # the CPU backend explicitly: evaluation figures must not depend on the host's GPU
-    config = TrackConfig(assist=assist, assist_vertical_timeconst=assist_vertical_timeconst)
+    config = TrackConfig(assist=assist, assist_vertical_timeconst=assist_vertical_timeconst,
+                         feedforward=feedforward)
     return track([(motion, body.identity)], config, backend="mujoco")[0]

@@ -20,6 +20,9 @@ def add_arguments(parser) -> None:
                         "qpos space; 0 keeps the motion's own frames; E needs a divisor of 500)")
     parser.add_argument("--no-sim", action="store_true",
                         help="skip C and E (the simulated CoP, and the analytic ZMP of the simulated motion)")
+    parser.add_argument("--feedforward", action="store_true",
+                        help="track with inverse-dynamics feed-forward: the body follows the reference "
+                             "longer, so A - C covers more frames (walk at 250 Hz: 91 against 50)")
     parser.add_argument("--json", action="store_true", help="print the statistics as JSON")
 
 
@@ -45,7 +48,8 @@ def run(args) -> int:
     if args.fps:
         motion = smooth_resample(motion, args.fps)
     motion = ground(motion, body)
-    result = crosscheck(body, motion, sim=None if args.no_sim else simulate(body, motion))
+    sim = None if args.no_sim else simulate(body, motion, feedforward=args.feedforward)
+    result = crosscheck(body, motion, sim=sim)
     stats = result.statistics()
     if not args.no_sim and not stats["sim_zmp_vs_sim_cop_mm"]["frames"]:
         print(f"humos-sim crosscheck: E is undefined at {motion.fps:g} fps: its frames are not physics "
