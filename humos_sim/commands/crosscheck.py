@@ -51,7 +51,7 @@ def run(args) -> int:
     sim = None if args.no_sim else simulate(body, motion, feedforward=args.feedforward)
     result = crosscheck(body, motion, sim=sim)
     stats = result.statistics()
-    if not args.no_sim and not stats["sim_zmp_vs_sim_cop_mm"]["frames"]:
+    if sim is not None and np.isnan(result.points["E"]).all():
         print(f"humos-sim crosscheck: E is undefined at {motion.fps:g} fps: its frames are not physics "
               "steps (--fps must divide 500)", file=sys.stderr)
     if args.out:
