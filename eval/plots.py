@@ -107,3 +107,17 @@ def plot_topdown(result, path: str | Path, title: str = "") -> None:
     _save(plt, fig, path)
 
 
+
+
+def plot_crosscheck(result, out: str | Path, prefix: str, title: str = "") -> list[tuple[Path, str]]:
+    """The cross-check's plots as ``<out>/<prefix>_{timeseries,topdown,simulated}.png`` (the last
+    when the result has E), each with a caption."""
+    ts, td, sim = (Path(out) / f"{prefix}_{name}.png" for name in ("timeseries", "topdown", "simulated"))
+    plot_timeseries(result, ts, title)
+    plot_topdown(result, td, title)
+    figures = [(ts, f"ZMP and CoP over time, {title}"), (td, f"top-down: footprints, ZMP and CoP paths, {title}")]
+    if "E" in result.points:
+        plot_simulated(result, sim, title)
+        figures.append((sim, f"E = C: the analytic ZMP of the simulated motion on the simulator's contact CoP, "
+                             f"unassisted, fall included, {title}"))
+    return figures

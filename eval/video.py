@@ -28,3 +28,16 @@ def write_side_by_side_gif(body, sim_qpos: np.ndarray, ref_qpos: np.ndarray, pat
                    duration=int(round(1000.0 / fps)), loop=0)
     atomic_write_bytes(path, buf.getvalue())
     return Path(path)
+
+
+def write_track_gif(result, path: str | Path, body=None) -> Path:
+    """``write_side_by_side_gif`` of a ``TrackResult`` (simulated vs reference) at its frame rate;
+    ``body`` defaults to the result's identity."""
+    from humos_sim.body import Identity, load_body  # noqa: PLC0415
+    from humos_sim.constants import LEARNING_FPS  # noqa: PLC0415
+
+    times = np.asarray(result.arrays["frame_times"])
+    fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else LEARNING_FPS
+    if body is None:
+        body = load_body(Identity.from_dict(result.identity))
+    return write_side_by_side_gif(body, result.arrays["qpos"], result.arrays["ref_qpos"], path, fps=fps)

@@ -35,7 +35,7 @@ def run(args) -> int:
     import numpy as np  # noqa: PLC0415
 
     from eval.crosscheck import crosscheck, simulate, smooth_resample  # noqa: PLC0415
-    from eval.plots import plot_simulated, plot_timeseries, plot_topdown  # noqa: PLC0415
+    from eval.plots import plot_crosscheck  # noqa: PLC0415
     from humos_sim.body import Identity, load_body  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.data.preprocess import ground  # noqa: PLC0415
@@ -60,11 +60,7 @@ def run(args) -> int:
         np.savez(buf, frames=result.frames, supported=result.supported, fps=result.fps, **result.points)
         atomic_write_bytes(out / "crosscheck.npz", buf.getvalue())
         atomic_write_bytes(out / "crosscheck.json", json.dumps(stats, indent=2).encode())
-        title = f"{args.motion} / {body.identity.label}"
-        plot_timeseries(result, out / "zmp_cop_timeseries.png", title)
-        plot_topdown(result, out / "zmp_cop_topdown.png", title)
-        if "E" in result.points:
-            plot_simulated(result, out / "zmp_cop_simulated.png", title)
+        plot_crosscheck(result, out, "zmp_cop", f"{args.motion} / {body.identity.label}")
     if args.json:
         print_json(stats)
     else:

@@ -35,7 +35,7 @@ def crosscheck_figures(out, clip: str, identity: str, simulate: bool) -> list:
     """Cross-check plots of one item (250 Hz cubic-spline time base); with ``simulate`` also C
     and E from an unassisted simulation, and E against C over time."""
     from eval.crosscheck import crosscheck, simulate as simulate_item, smooth_resample  # noqa: PLC0415
-    from eval.plots import plot_simulated, plot_timeseries, plot_topdown  # noqa: PLC0415
+    from eval.plots import plot_crosscheck  # noqa: PLC0415
     from humos_sim.body import load_body  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.data.preprocess import ground  # noqa: PLC0415
@@ -43,23 +43,14 @@ def crosscheck_figures(out, clip: str, identity: str, simulate: bool) -> list:
     body = load_body(identity)
     motion = ground(smooth_resample(load_motion(clip), CROSSCHECK_FPS), body)
     result = crosscheck(body, motion, sim=simulate_item(body, motion) if simulate else None)
-    title = f"{clip} / {identity}"
-    ts, td, sim = (out / f"crosscheck_{name}.png" for name in ("timeseries", "topdown", "simulated"))
-    plot_timeseries(result, ts, title)
-    plot_topdown(result, td, title)
-    figures = [(ts, f"ZMP and CoP over time, {title}"), (td, f"top-down: footprints, ZMP and CoP paths, {title}")]
-    if simulate:
-        plot_simulated(result, sim, title)
-        figures.append((sim, f"E = C: the analytic ZMP of the simulated motion on the simulator's contact CoP, "
-                             f"unassisted, fall included, {title}"))
-    return figures
+    return plot_crosscheck(result, out, "crosscheck", f"{clip} / {identity}")
 
 
 def tracking_video(out, clip: str, identity: str, seconds: float) -> list:
     """GIF of the assisted simulation (left) next to the reference (right), or [] with a note
     when no offscreen OpenGL is available (MUJOCO_GL=egl or osmesa)."""
     from eval.crosscheck import simulate  # noqa: PLC0415
-    from eval.video import write_side_by_side_gif  # noqa: PLC0415
+    from eval.video import write_track_gif  # noqa: PLC0415
     from humos_sim.body import load_body  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.data.preprocess import resample  # noqa: PLC0415
@@ -70,7 +61,7 @@ def tracking_video(out, clip: str, identity: str, seconds: float) -> list:
     motion = motion.replace(root_translation=motion.root_translation[:frames], rotations=motion.rotations[:frames])
     result = simulate(body, motion, assist=True)
     path = out / "tracking.gif"
-    write_side_by_side_gif(body, result.arrays["qpos"], result.arrays["ref_qpos"], path, fps=VIDEO_FPS)
+    write_track_gif(result, path, body)
     return [(path, f"{clip} / {identity}: simulated (left, assisted PD tracking) vs reference (right)")]
 
 

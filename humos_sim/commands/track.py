@@ -47,24 +47,6 @@ def _stem(index: int, name: str) -> str:
     return f"{index:02d}_{safe}"
 
 
-def write_videos(results, stems, out) -> list:
-    """One side-by-side GIF per result (``<stem>.gif``) at its frame rate; returns the paths."""
-    import numpy as np  # noqa: PLC0415
-
-    from eval.video import write_side_by_side_gif  # noqa: PLC0415
-    from humos_sim.body import Identity, load_body  # noqa: PLC0415
-    from humos_sim.constants import LEARNING_FPS  # noqa: PLC0415
-
-    paths = []
-    for result, stem in zip(results, stems):
-        times = result.arrays["frame_times"]
-        fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else LEARNING_FPS
-        body = load_body(Identity.from_dict(result.identity))
-        paths.append(write_side_by_side_gif(body, result.arrays["qpos"], result.arrays["ref_qpos"],
-                                            out / f"{stem}.gif", fps=fps))
-    return paths
-
-
 def run(args) -> int:
     import json  # noqa: PLC0415
     import os  # noqa: PLC0415
@@ -103,8 +85,11 @@ def run(args) -> int:
     if args.video:
         import mujoco  # noqa: PLC0415
 
+        from eval.video import write_track_gif  # noqa: PLC0415
+
         try:
-            write_videos(results, stems, out)
+            for stem, result in zip(stems, results):
+                write_track_gif(result, out / f"{stem}.gif")
         except (RuntimeError, mujoco.FatalError) as exc:  # no offscreen OpenGL context here
             print(f"humos-sim track: videos not written, no offscreen OpenGL ({exc}); "
                   "set MUJOCO_GL=egl or osmesa", file=sys.stderr)
