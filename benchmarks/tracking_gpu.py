@@ -293,8 +293,9 @@ def main() -> int:
     ncontrol = rate_prepared[0].job.control.shape[1]
     nstep_pair = int(round(args.duration / dt))
     frames_pair = int(round(args.duration * rate_prepared[0].reference.fps)) + 1
-    io_pair, host_pair = wb._bytes_per_world(nstep_pair, frames_pair, 2 * frames_pair, ncontrol, model.nq, model.nv,
-                                             model.nsensordata, False, "reduced")
+    # window edges: the frame steps, and the run's first and last step
+    io_pair, host_pair = wb._bytes_per_world(nstep_pair, frames_pair, frames_pair + 2, frames_pair, ncontrol, model.nq,
+                                             model.nv, model.nsensordata, False, "reduced")
     cap = wb.plan_worlds(per_data + io_pair, 10**9, options, device, host_pair)
     _line("memory per world", f"{per_data / 2**20:.2f} MiB MJWarp data+model, +{io_pair / 2**20:.2f} MiB "
                               f"inputs/outputs of a {args.duration:g} s pair, {host_pair / 2**20:.2f} MiB of "

@@ -54,13 +54,13 @@ def main() -> int:
     items = repeat(prepared, args.worlds)
     jobs = [p.job for p in items]
     start = time.perf_counter()
-    plans = [rd.frame_plan(p, config) for p in items]
+    plans = [rd.frame_plan(p) for p in items]
     plan_s = (time.perf_counter() - start) / args.worlds
     models = list({id(j.model): j.model for j in jobs}.values())
     nframe = max(len(p.unique_steps) for p in plans)
-    nslot = 2 * max(len(p.frame_steps) for p in plans)
+    nslot, nwindow = max(len(p.edges) for p in plans), max(len(p.frame_steps) for p in plans)
     engine = wb._Engine(jobs[0].model, wb._identity_fields(models), args.worlds, jobs[0].nstep, nframe, nslot,
-                        jobs[0].control.shape[1], 0, "reduced", "cpu", wb.WarpOptions(device="cpu"),
+                        nwindow, jobs[0].control.shape[1], 0, "reduced", "cpu", wb.WarpOptions(device="cpu"),
                         plans[0].layout, config.max_speed)
     inputs_s = np.inf
     for _ in range(args.repeats):

@@ -3,7 +3,8 @@
 Time bookkeeping: the state after step t is at time (t + 1) dt; the sensors of step t and the
 control of step t belong to the state at time t dt (MuJoCo computes sensors in the step's
 forward pass, before integrating). Per-frame quantities are taken at the step nearest each
-reference frame; forces are averaged over the steps within half a frame period of it.
+reference frame; forces are averaged over the steps within a frame period of it, weighted as the
+second central difference weighs accelerations (``frame_windows``).
 
 Failure (first of, before the end of the clip):
 - divergence: the rollout stopped stepping (MuJoCo raised a warning, e.g. mjWARN_BADQACC, which
@@ -95,14 +96,58 @@ def joint_positions(model, qpos: np.ndarray, body_ids: np.ndarray) -> np.ndarray
 
 
 # ---- out: per-frame arrays -------------------------------------------------------------------
-def window_means(values: np.ndarray, frame_steps: np.ndarray, half: int) -> np.ndarray:
-    """Mean of per-step values (nstep, ...) over steps [s - half, s + half] around each frame step."""
+def frame_span(fps: float, dt: float) -> int:
+    """Steps between reference frames (>= 1): the half-width of each frame's force window."""
+    return max(int(round(1.0 / (fps * dt))), 1)
+
+
+def frame_windows(frame_steps: np.ndarray, span: int, nstep: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each frame's triangular window over the steps: (F, 3) step edges (a, c, b) and (F, 3)
+    coefficients (span - c, span + c, 1 / total weight) of ``triangle_means``.
+
+    Frame f at step c weighs step j by max(span - |j - c|, 0), over [a, b) = [c - span, c +
+    span) clipped to the run's steps [0, nstep). With frames every ``span`` steps this is exactly
+    the kernel of the second central difference: for semi-implicit Euler (MuJoCo's integrator),
+    (x[c + span] - 2 x[c] + x[c - span]) / (span dt)^2 is the weighted mean of the per-step
+    accelerations, so the frame's floor force is what the finite-difference ZMP of the
+    simulated motion implies (``eval.crosscheck``, point E). A frame whose window holds no
+    weight (span 1, the frame after the last step) takes the last step.
+    """
+    c = np.clip(np.asarray(frame_steps, dtype=np.int64), 0, nstep)
+    c = np.where((span == 1) & (c >= nstep), nstep - 1, c)
+    a, b = np.maximum(c - span, 0), np.minimum(c + span, nstep)
+    # left steps [a, c) weigh j - c + span (from a - c + span up to span - 1), right steps [c, b)
+    # weigh c + span - j (from span down to c + span - b + 1)
+    left = _arithmetic_sum(a - c + span, np.full_like(c, span - 1))
+    right = _arithmetic_sum(c + span - b + 1, np.full_like(c, span))
+    coef = np.stack([span - c, span + c, 1.0 / (left + right)], axis=1).astype(np.float64)
+    return np.stack([a, c, b], axis=1), coef
+
+
+def _arithmetic_sum(first: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """first + (first + 1) + ... + last, 0 where last < first."""
+    return np.where(last >= first, (first + last) * (last - first + 1) // 2, 0)
+
+
+def triangle_means(sums: np.ndarray, moments: np.ndarray, coef: np.ndarray) -> np.ndarray:
+    """Window means from the running sums S(k) = sum_{j<k} x_j and moments M(k) = sum_{j<k} j x_j
+    at each window's edges (a, c, b) on axis -2 (..., 3, C), and its ``frame_windows``
+    coefficients (..., 3): the same arithmetic as ``warp_kernels.window_means``."""
+    s_a, s_c, s_b = sums[..., 0, :], sums[..., 1, :], sums[..., 2, :]
+    m_a, m_c, m_b = moments[..., 0, :], moments[..., 1, :], moments[..., 2, :]
+    left, right, scale = coef[..., 0:1], coef[..., 1:2], coef[..., 2:3]
+    return ((m_c - m_a) + left * (s_c - s_a) + right * (s_b - s_c) - (m_b - m_c)) * scale
+
+
+def frame_means(values: np.ndarray, frame_steps: np.ndarray, span: int) -> np.ndarray:
+    """Triangle-weighted mean (``frame_windows``) of per-step values (nstep, ...) at each frame."""
     n = values.shape[0]
     flat = values.reshape(n, -1)
-    cums = np.concatenate([np.zeros((1, flat.shape[1])), np.cumsum(flat, axis=0)])
-    lo = np.clip(frame_steps - half, 0, n - 1)
-    hi = np.clip(frame_steps + half, 0, n - 1) + 1
-    means = (cums[hi] - cums[lo]) / (hi - lo)[:, None]
+    zero = np.zeros((1, flat.shape[1]))
+    sums = np.concatenate([zero, np.cumsum(flat, axis=0)])
+    moments = np.concatenate([zero, np.cumsum(np.arange(n)[:, None] * flat, axis=0)])
+    edges, coef = frame_windows(frame_steps, span, n)
+    means = triangle_means(sums[edges], moments[edges], coef)
     return means.reshape((len(frame_steps),) + values.shape[1:])
 
 
@@ -267,8 +312,8 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
     residual = trajectory.sensordata[:, layout.assist_sensor]
     if residual.shape[1] == 0:
         residual = np.zeros((nstep, 6))
-    half = max(int(round(0.5 / (ref.fps * dt))), 0)
-    mean_force, mean_torque = window_means(force, steps, half), window_means(torque_o, steps, half)
+    span = frame_span(ref.fps, dt)
+    mean_force, mean_torque = frame_means(force, steps, span), frame_means(torque_o, steps, span)
     weight = layout.mass * GRAVITY
     arrays = {
         "frame_times": ref.frame_times,
@@ -279,9 +324,9 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
         "ground_force": mean_force,
         "ground_torque": mean_torque,
         "cop": center_of_pressure(mean_force, mean_torque, config.min_support_fraction * weight),
-        "residual_force": window_means(residual[:, :3], steps, half),
-        "residual_torque": window_means(residual[:, 3:], steps, half),
-        "joint_torque": window_means(tau, steps, half),
+        "residual_force": frame_means(residual[:, :3], steps, span),
+        "residual_torque": frame_means(residual[:, 3:], steps, span),
+        "joint_torque": frame_means(tau, steps, span),
     }
     frames = steps < end
     f_mean, f_p95 = _stats(np.linalg.norm(residual[:end, :3], axis=1))

@@ -9,10 +9,11 @@ from tracking.controller import TrackConfig, build_model
 from tracking.metrics import (
     center_of_pressure,
     find_divergence,
+    frame_means,
+    frame_span,
     ground_wrench,
     percentile,
     replay_warnings,
-    window_means,
 )
 
 
@@ -67,10 +68,30 @@ def test_center_of_pressure_formula():
     assert np.allclose(cop[0], p[:2]) and np.isnan(cop[1]).all()
 
 
-def test_window_means():
+def test_frame_means_are_triangle_weighted():
+    """Weights span - |j - c| over the run's steps: a linear signal keeps its value where the
+    window is whole; clipped windows weigh what remains; span 1 takes the frame's own step."""
     values = np.arange(10.0)[:, None]
-    means = window_means(values, np.array([0, 5, 9]), 1)
-    assert np.allclose(means[:, 0], [0.5, 5.0, 8.5])
+    means = frame_means(values, np.array([0, 5, 9, 10]), 2)
+    # frame 0: steps 0, 1 weigh 2, 1; frame 9: steps 8, 9 weigh 1, 2; frame 10 (after the last step): step 9
+    assert np.allclose(means[:, 0], [1 / 3, 5.0, (8 * 1 + 9 * 2) / 3, 9.0])
+    assert np.allclose(frame_means(values, np.array([0, 4, 10]), 1)[:, 0], [0.0, 4.0, 9.0])
+
+
+def test_frame_means_of_accelerations_are_the_second_difference():
+    """Semi-implicit Euler (MuJoCo's): the frame mean of the per-step accelerations equals the
+    second central difference of the positions at frames ``span`` steps apart, to rounding,
+    the identity the cross-check's point E rests on."""
+    dt, span, nstep = 0.002, 25, 500
+    acc = np.random.default_rng(0).normal(size=nstep)
+    vel, pos = np.zeros(nstep + 1), np.zeros(nstep + 1)
+    for k in range(nstep):
+        vel[k + 1] = vel[k] + dt * acc[k]
+        pos[k + 1] = pos[k] + dt * vel[k + 1]
+    centre = np.arange(span, nstep - span + 1, span)
+    second = (pos[centre + span] - 2 * pos[centre] + pos[centre - span]) / (span * dt) ** 2
+    np.testing.assert_allclose(frame_means(acc[:, None], centre, span)[:, 0], second, rtol=0, atol=1e-9)
+    assert frame_span(20.0, dt) == span and frame_span(1000.0, dt) == 1
 
 
 def test_find_divergence():

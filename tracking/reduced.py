@@ -37,8 +37,9 @@ class FramePlan:
 
     frame_steps: np.ndarray
     """(F,) step index of each reference frame (``Reference.frame_steps``)."""
-    half: int
-    """Half-width (steps) of the window each frame's forces are averaged over (metrics)."""
+    span: int
+    """Steps between frames: the half-width of each frame's triangular force window
+    (``tracking.metrics.frame_windows``)."""
     layout: object
     """``tracking.controller.Layout`` of the job's model (sensor addresses, SMPL body ids)."""
     ref_qpos: np.ndarray
@@ -49,22 +50,21 @@ class FramePlan:
     """(U,) distinct frame steps: the device records the state at each once (frame slot u)."""
     frame_index: np.ndarray = dataclasses.field(init=False)
     """(F,) frame slot of each frame."""
-    lo: np.ndarray = dataclasses.field(init=False)
-    """(F,) first step of each frame's window (as ``tracking.metrics.window_means``)."""
-    hi: np.ndarray = dataclasses.field(init=False)
-    """(F,) one past its last step."""
+    bounds: np.ndarray = dataclasses.field(init=False)
+    """(F, 3) steps (a, c, b) of each frame's window: its first step, its centre, one past its last."""
     edges: np.ndarray = dataclasses.field(init=False)
-    """(E,) distinct window edges: the device stores the running sums at each (sum slot e)."""
+    """(E,) distinct window steps: the device stores the running sums and moments at each (sum slot e)."""
     window: np.ndarray = dataclasses.field(init=False)
-    """(F, 3) per frame: sum slots of its lo and hi, and its step count (hi - lo); the device
-    differences and averages the running sums by it (``warp_kernels.window_means``)."""
+    """(F, 3) sum slots of each frame's (a, c, b)."""
+    window_coef: np.ndarray = dataclasses.field(init=False)
+    """(F, 3) their ``frame_windows`` coefficients: the device combines the sums and moments at the
+    slots with them (``warp_kernels.window_means``, as ``tracking.metrics.triangle_means``)."""
 
     def __post_init__(self) -> None:
         self.unique_steps, self.frame_index = np.unique(self.frame_steps, return_inverse=True)
-        self.lo = np.clip(self.frame_steps - self.half, 0, self.nstep - 1)
-        self.hi = np.clip(self.frame_steps + self.half, 0, self.nstep - 1) + 1
-        self.edges, inverse = np.unique(np.concatenate([self.lo, self.hi]), return_inverse=True)
-        self.window = np.stack([inverse[:len(self.lo)], inverse[len(self.lo):], self.hi - self.lo], axis=1)
+        self.bounds, self.window_coef = tm.frame_windows(self.frame_steps, self.span, self.nstep)
+        self.edges, inverse = np.unique(self.bounds, return_inverse=True)
+        self.window = inverse.reshape(self.bounds.shape)
 
     @property
     def shape_key(self) -> tuple[int, int]:
@@ -87,7 +87,7 @@ class Reduced:
     hinge_error: np.ndarray
     """(n, F, nq - 7) |hinge angle - reference| (rad), wrapped to [0, pi]."""
     window_means: np.ndarray
-    """(n, F, 12 + 63) per-frame window means: floor force on the body (3), its torque about the
+    """(n, F, 12 + 63) per-frame (triangle-weighted) window means: floor force on the body (3), its torque about the
     origin (3), residual force (3) and torque (3), hinge torques (63)."""
     step_scalars: np.ndarray
     """(n, nstep, 5) float32 per step: sum tau^2, sum |tau|, sum |tau qd| over hinges, |residual
@@ -124,12 +124,11 @@ class Reduced:
 
 
 # ---- TrackResult from the outcome ---------------------------------------------------------------
-def frame_plan(prepared, config) -> FramePlan:
+def frame_plan(prepared) -> FramePlan:
     """The FramePlan of a ``tracking.rollout.Prepared`` item (windows as ``metrics.evaluate``)."""
     ref = prepared.reference
-    half = max(int(round(0.5 / (ref.fps * config.timestep))), 0)
-    return FramePlan(frame_steps=np.asarray(ref.frame_steps), half=half, layout=prepared.layout,
-                     ref_qpos=ref.qpos[ref.frame_steps], nstep=ref.nstep)
+    return FramePlan(frame_steps=np.asarray(ref.frame_steps), span=tm.frame_span(ref.fps, ref.dt),
+                     layout=prepared.layout, ref_qpos=ref.qpos[ref.frame_steps], nstep=ref.nstep)
 
 
 def evaluate_reduced(prepared, reduced: Reduced, config, backend: str = "warp"):

@@ -12,29 +12,36 @@ from tracking.reduced import FramePlan
 NQ = 3  # any width: the plan only carries the reference configuration
 
 
-def _plan(frame_steps, half: int, nstep: int) -> FramePlan:
+def _plan(frame_steps, span: int, nstep: int) -> FramePlan:
     frame_steps = np.asarray(frame_steps)
-    return FramePlan(frame_steps=frame_steps, half=half, layout=None,
+    return FramePlan(frame_steps=frame_steps, span=span, layout=None,
                      ref_qpos=np.zeros((len(frame_steps), NQ)), nstep=nstep)
 
 
-@pytest.mark.parametrize(("frame_steps", "half", "nstep"), [
-    (np.arange(0, 201, 25), 12, 201),     # regular frames, windows touching both ends
+@pytest.mark.parametrize(("frame_steps", "span", "nstep"), [
+    (np.arange(0, 201, 25), 25, 200),     # regular frames, the last after the last step
     ([0, 0, 3, 7, 7, 9], 2, 10),          # repeated frames (a clip resampled up), clipped windows
-    ([5], 0, 6),                          # one frame, window of one step
+    ([5], 1, 6),                          # one frame, window of one step
 ])
-def test_window_slots_reproduce_metrics_window_means(frame_steps, half, nstep):
-    """Differencing the running sums at the plan's edges and dividing by its step counts, as
-    the device does, gives tracking.metrics.window_means exactly (to rounding)."""
-    plan = _plan(frame_steps, half, nstep)
+def test_window_slots_reproduce_metrics_frame_means(frame_steps, span, nstep):
+    """Combining the running sums and moments at the plan's slots with its coefficients, as
+    the device does, gives tracking.metrics.frame_means (to rounding)."""
+    plan = _plan(frame_steps, span, nstep)
     values = np.random.default_rng(0).normal(size=(nstep, 4))
-    cums = np.concatenate([np.zeros((1, 4)), np.cumsum(values, axis=0)])
-    at_edges = cums[plan.edges]  # what the device stores: the sum of the steps before each edge
-    lo, hi, count = plan.window.T
-    device = (at_edges[hi] - at_edges[lo]) / count[:, None]
-    np.testing.assert_allclose(device, tm.window_means(values, plan.frame_steps, half), rtol=0, atol=1e-12)
-    assert np.all(count >= 1)
-    assert len(plan.edges) == len(np.unique(plan.edges)) <= 2 * len(plan.frame_steps)
+    zero = np.zeros((1, 4))
+    sums = np.concatenate([zero, np.cumsum(values, axis=0)])[plan.edges]  # what the device stores
+    moments = np.concatenate([zero, np.cumsum(np.arange(nstep)[:, None] * values, axis=0)])[plan.edges]
+    device = tm.triangle_means(sums[plan.window], moments[plan.window], plan.window_coef)
+    np.testing.assert_allclose(device, tm.frame_means(values, plan.frame_steps, span), rtol=0, atol=1e-12)
+    assert np.all(plan.window_coef[:, 2] > 0)
+    assert len(plan.edges) == len(np.unique(plan.edges)) <= 3 * len(plan.frame_steps)
+
+
+def test_regular_frames_share_their_window_edges():
+    """Frames every ``span`` steps: each window's ends are its neighbours' centres, so the device
+    keeps sums at the F frame steps and the run's ends only (memory per world)."""
+    plan = _plan(np.arange(25, 476, 25), 25, 500)
+    assert set(plan.edges) == set(plan.frame_steps) | {0, 500}
 
 
 def test_frame_slots_cover_each_distinct_step_once():

@@ -32,9 +32,9 @@ Two result forms:
   unchanged); its memory grows with nstep x nworld, so it is meant for tests and small batches.
 - ``track(items)`` / ``WarpBackend.run_reduced`` reduce on the device to what
   ``tracking.metrics.evaluate`` reads: the state and joint positions at the reference frames,
-  running sums of the forces at the frame-window edges (window means), per-step residual and
-  effort scalars, the first divergence and the first non-foot floor contact (``tracking.reduced``:
-  ``FramePlan``, ``Reduced``); ``tracking.reduced.evaluate_reduced`` turns that into the same
+  running sums and moments of the forces at the frame-window edges (triangle-weighted window
+  means), per-step residual and effort scalars, the first divergence and the first non-foot
+  floor contact (``tracking.reduced``: ``FramePlan``, ``Reduced``); ``tracking.reduced.evaluate_reduced`` turns that into the same
   ``TrackResult`` as ``evaluate``.
 
 Batches larger than the device memory allows are split (``plan_worlds``), and a batch whose
@@ -71,7 +71,7 @@ _FILL_VALUES_PER_THREAD = 1 << 22
 # Engine arrays with a host buffer: the inputs ``_batch_inputs`` fills (qfrc only for jobs with
 # applied forces, the slots and reference only in reduced mode), the outputs read back.
 _INPUTS = ("control", "qpos_init", "qvel_init", "nsteps")
-_REDUCED_INPUTS = ("cum_slot", "frame_slot", "ref_qpos", "window")
+_REDUCED_INPUTS = ("cum_slot", "frame_slot", "ref_qpos", "window", "window_coef")
 _REDUCED_OUTPUTS = ("window_mean", "frame_qpos", "joint_error", "relative_error", "hinge_error", "scalars", "diverged",
                     "touch")
 _FULL_OUTPUTS = ("states", "sensors")
@@ -210,7 +210,7 @@ class _Engine:
     """
 
     def __init__(self, template, fields: list[str], nworld: int, nstep: int, nframe: int, nslot: int,
-                 ncontrol: int, nqfrc: int, mode: str, device: str, options: WarpOptions, plan_layout,
+                 nwindow: int, ncontrol: int, nqfrc: int, mode: str, device: str, options: WarpOptions, plan_layout,
                  max_speed: float):
         import mujoco_warp as mjw  # noqa: PLC0415
 
@@ -220,8 +220,8 @@ class _Engine:
         self.njoint = template.nv - 6
         self.has_qfrc = 1 if nqfrc else 0
         reduce = mode == "reduced"
-        specs = _array_specs(nstep, nframe, nslot, ncontrol, template.nq, template.nv, template.nsensordata,
-                             bool(nqfrc), mode)
+        specs = _array_specs(nstep, nframe, nslot, nwindow, ncontrol, template.nq, template.nv,
+                             template.nsensordata, bool(nqfrc), mode)
         self.cuda = wp.get_device(device).is_cuda
         with wp.ScopedDevice(device):
             self.m = mjw.put_model(template, batch_sizes={f: nworld for f in fields})
@@ -336,8 +336,7 @@ class _Engine:
                 self._iteration()
             if self.mode == "reduced":
                 self._frame_errors()
-                wp.launch(kernels.window_means, dim=self.window_mean.shape, inputs=[self.cum, self.window],
-                          outputs=[self.window_mean])
+                wp.launch(kernels.window_means, dim=self.window_mean.shape, inputs=[self.cum, self.window, self.window_coef], outputs=[self.window_mean])
             if events is not None:
                 wp.record_event(events[1])
             for name in self._downloads:
@@ -399,19 +398,19 @@ def _fill_rows(out: np.ndarray, values: np.ndarray) -> None:
 
 
 # ---- memory -----------------------------------------------------------------------------------
-def _array_specs(nstep: int, nframe: int, nslot: int, ncontrol: int, nq: int, nv: int, nsensor: int,
-                 nqfrc: bool, mode: str) -> dict[str, tuple[tuple[int, ...], type]]:
+def _array_specs(nstep: int, nframe: int, nslot: int, nwindow: int, ncontrol: int, nq: int, nv: int,
+                 nsensor: int, nqfrc: bool, mode: str) -> dict[str, tuple[tuple[int, ...], type]]:
     """Per-world shape (the leading nworld axis left out) and dtype of each engine array besides
     MJWarp's; an array that the mode (or a job without applied forces) does not use gets one
     element per world."""
     njoint = nv - 6
     nacc = kernels.NACC_FIXED + njoint
-    nwindow = max(1, nslot // 2)  # one window per frame
     always = {"nsteps": ((), int), "control": ((nstep, ncontrol), float), "qfrc": ((nstep, nv), float),
               "qpos_init": ((nq,), float), "qvel_init": ((nv,), float), "diverged": ((2,), int),
               "touch": ((2,), int)}
-    reduced = {"acc": ((nacc,), wp.float64), "cum_slot": ((nstep + 1,), int), "frame_slot": ((nstep + 1,), int),
-               "cum": ((nslot, nacc), wp.float64), "window": ((nwindow, 3), int),
+    reduced = {"acc": ((2 * nacc,), wp.float64), "cum_slot": ((nstep + 1,), int), "frame_slot": ((nstep + 1,), int),
+               "cum": ((nslot, 2 * nacc), wp.float64), "window": ((nwindow, 3), int),
+               "window_coef": ((nwindow, 3), wp.float64),
                "window_mean": ((nwindow, nacc), wp.float64), "frame_qpos": ((nframe, nq), float),
                "frame_xpos": ((nframe, NUM_JOINTS), wp.vec3), "ref_qpos": ((nframe, nq), float),
                "ref_xpos": ((nframe, NUM_JOINTS), wp.vec3), "joint_error": ((nframe, NUM_JOINTS), float),
@@ -430,11 +429,11 @@ def _host_arrays(nqfrc: bool, mode: str) -> tuple[tuple[str, ...], tuple[str, ..
     return uploads, (_REDUCED_OUTPUTS if reduce else _FULL_OUTPUTS)
 
 
-def _bytes_per_world(nstep: int, nframe: int, nslot: int, ncontrol: int, nq: int, nv: int, nsensor: int,
-                     nqfrc: bool, mode: str) -> tuple[int, int]:
+def _bytes_per_world(nstep: int, nframe: int, nslot: int, nwindow: int, ncontrol: int, nq: int, nv: int,
+                     nsensor: int, nqfrc: bool, mode: str) -> tuple[int, int]:
     """(device, host) bytes one world's inputs and outputs take besides its MJWarp Data and
     model rows: the engine arrays, and their host buffers in the engine's two slots."""
-    specs = _array_specs(nstep, nframe, nslot, ncontrol, nq, nv, nsensor, nqfrc, mode)
+    specs = _array_specs(nstep, nframe, nslot, nwindow, ncontrol, nq, nv, nsensor, nqfrc, mode)
     size = {name: math.prod(shape) * wp.types.type_size_in_bytes(dtype) for name, (shape, dtype) in specs.items()}
     uploads, downloads = _host_arrays(nqfrc, mode)
     return sum(size.values()), 2 * sum(size[name] for name in uploads + downloads)
@@ -650,22 +649,24 @@ class WarpBackend:
             ncontrol = jobs[members[0]].control.shape[1]
             qfrc = getattr(jobs[members[0]], "qfrc_applied", None) is not None
             nframe = max(len(np.unique(plans[i].frame_steps)) for i in members) if plans else 1
-            nslot = 2 * max(len(plans[i].frame_steps) for i in members) if plans else 1
+            nslot = max(len(plans[i].edges) for i in members) if plans else 1
+            nwindow = max(len(plans[i].frame_steps) for i in members) if plans else 1
             layout = plans[members[0]].layout if plans else None
             key = (tree_keys[id(template)], jobs[members[0]].control_spec, tuple(fields), nstep_max, nframe,
-                   nslot, ncontrol, qfrc, mode, len(members))
+                   nslot, nwindow, ncontrol, qfrc, mode, len(members))
             engine = self._cached_engine(key)
             options = self.options if engine is None else engine.options
             for doubling in range(_MAX_BUFFER_DOUBLINGS + 1):
                 build = 0.0
                 if engine is None:
                     t0 = time.perf_counter()
-                    io_bytes, host_bytes = _bytes_per_world(nstep_max, nframe, nslot, ncontrol, template.nq,
-                                                            template.nv, template.nsensordata, qfrc, mode)
+                    io_bytes, host_bytes = _bytes_per_world(nstep_max, nframe, nslot, nwindow, ncontrol,
+                                                            template.nq, template.nv, template.nsensordata, qfrc,
+                                                            mode)
                     per_world = data_bytes_per_world(template, options, self.device) + io_bytes
                     nworld = plan_worlds(per_world, len(members), options, self.device, host_bytes)
-                    engine = _Engine(template, fields, nworld, nstep_max, nframe, nslot, ncontrol, int(qfrc), mode,
-                                     self.device, options, layout, self.max_speed)
+                    engine = _Engine(template, fields, nworld, nstep_max, nframe, nslot, nwindow, ncontrol,
+                                     int(qfrc), mode, self.device, options, layout, self.max_speed)
                     engine.bytes_per_world = per_world
                     build = time.perf_counter() - t0
                 done, flight = [], None
@@ -766,12 +767,13 @@ def _batch_inputs(jobs, plans, idx: list[int], engine: _Engine) -> int:
 def _fill_plans(plans, idx: list[int], jobs, engine: _Engine) -> None:
     """The reduced-mode inputs of the staging slot: sum and frame slots, reference frames, windows."""
     cum_slot, frame_slot = engine.staging("cum_slot"), engine.staging("frame_slot")
-    ref_qpos, window = engine.staging("ref_qpos"), engine.staging("window")
+    ref_qpos, window, coef = engine.staging("ref_qpos"), engine.staging("window"), engine.staging("window_coef")
     cum_slot.fill(-1)
     frame_slot.fill(-1)
     ref_qpos.fill(0.0)
     ref_qpos[:, :, 3] = 1.0  # unit quaternions in unused rows
     window.fill(0)
+    coef.fill(0.0)  # scale 0: an unused row's mean is 0
     for w, i in enumerate(idx):
         plan = plans[i]
         if plan.nstep != jobs[i].nstep:
@@ -780,6 +782,7 @@ def _fill_plans(plans, idx: list[int], jobs, engine: _Engine) -> None:
         cum_slot[w, plan.edges] = np.arange(plan.edges.shape[0])
         frame_slot[w, plan.unique_steps] = np.arange(plan.unique_steps.shape[0])
         window[w, :plan.window.shape[0]] = plan.window
+        coef[w, :plan.window_coef.shape[0]] = plan.window_coef
 
 
 # ---- entry points ------------------------------------------------------------------------------
@@ -830,7 +833,7 @@ def track_prepared(prepared: Sequence, config, runner: WarpBackend,
             results[k] = result
 
     jobs = [prepared[k].job for k in runnable]
-    plans = [frame_plan(prepared[k], config) for k in runnable]
+    plans = [frame_plan(prepared[k]) for k in runnable]
     with ThreadPoolExecutor(max_workers=1) as worker:
         pending = []
         for idx, reduced in runner.iter_reduced(jobs, plans, progress):

@@ -59,7 +59,7 @@ def runs(adult_male_body):
     cpu = MujocoBackend(1).run(jobs)
     backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
     full = backend.run(jobs)
-    plans = [rd.frame_plan(p, config) for p in prepared]
+    plans = [rd.frame_plan(p) for p in prepared]
     reduced = backend.run_reduced(jobs, plans)
     return dict(config=config, prepared=prepared, jobs=jobs, cpu=cpu, full=full, reduced=reduced, plans=plans,
                 backend=backend)
@@ -318,7 +318,7 @@ def test_gpu_parity(adult_male_body, assist):
     prepared = [_prepare(clip, b, *build_model(b, config), config) for b in bodies]
     jobs = [p.job for p in prepared]
     cpu = MujocoBackend().run(jobs)
-    plans = [rd.frame_plan(p, config) for p in prepared]
+    plans = [rd.frame_plan(p) for p in prepared]
     backend = wb.WarpBackend(wb.WarpOptions(device="cuda:0"), max_speed=config.max_speed)
     reduced = backend.run_reduced(jobs, plans)
     # one world per batch: two batches pipelined through both pinned slots, the second

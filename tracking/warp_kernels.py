@@ -1,12 +1,12 @@
 """Warp kernels of the MuJoCo Warp tracking loop (``tracking.warp_backend``), one world per thread.
 
 Per physics step the backend launches ``pre_step`` (that step's controls and applied forces,
-running sums at frame-window edges, the state at reference frames, hinge-torque scalars),
-``mujoco_warp.step``, ``post_step`` (floor wrench and residual from the sensors, joint positions
+running sums and moments at frame-window edges, the state at reference frames, hinge-torque
+scalars), ``mujoco_warp.step``, ``post_step`` (floor wrench and residual from the sensors, joint positions
 at reference frames, divergence, first non-foot floor contact) and ``advance`` (the device step
 counter); after the loop, ``set_frame_qpos`` / ``get_frame_xpos`` around ``mujoco_warp.kinematics``
 give the reference joint positions, ``frame_errors`` the per-frame joint and hinge errors and
-``window_means`` each frame's window means from the running sums.
+``window_means`` each frame's triangle-weighted window means from the running sums and moments.
 Arguments are grouped as in mujoco_warp: model, data in, inputs, data out, outputs.
 
 Per-step and per-frame arrays are world-major ([world, step or frame, ...]): each world's rows
@@ -22,6 +22,7 @@ from mujoco_warp._src.types import vec10
 DIVERGED_NONFINITE = wp.constant(1)
 DIVERGED_SPEED = wp.constant(2)
 NACC_FIXED = wp.constant(12)  # running-sum columns before the hinge torques: force 3, torque 3, residual 6
+# (the accumulator holds nacc = NACC_FIXED + njoint sums, then the same nacc columns weighted by the step index)
 TWO_PI = wp.constant(6.283185307179586)
 
 
@@ -59,7 +60,7 @@ def pre_step(
     scalar_out: wp.array3d(dtype=float),
 ):
     """Apply step k's controls; in reduce mode record the state at time k dt and the running
-    sums before step k, then add step k's hinge torques (MuJoCo's position-actuator force)."""
+    sums and moments before step k, then add step k's hinge torques (MuJoCo's position-actuator force)."""
     worldid = wp.tid()
     step = step_in[0]
     row = wp.min(step, control_in.shape[1] - 1)
@@ -88,6 +89,8 @@ def pre_step(
     gain_id = worldid % actuator_gainprm.shape[0]
     bias_id = worldid % actuator_biasprm.shape[0]
     range_id = worldid % actuator_forcerange.shape[0]
+    nacc = acc_out.shape[1] // 2
+    moment = wp.float64(step)
     sq = float(0.0)
     ab = float(0.0)
     power = float(0.0)
@@ -99,6 +102,7 @@ def pre_step(
         tau = actuator_gainprm[gain_id, i][0] * ctrl_out[worldid, i] + bias[0] + bias[1] * q + bias[2] * qd
         tau = wp.clamp(tau, lim[0], lim[1])
         acc_out[worldid, NACC_FIXED + i] += wp.float64(tau)
+        acc_out[worldid, nacc + NACC_FIXED + i] += moment * wp.float64(tau)
         sq += tau * tau
         ab += wp.abs(tau)
         power += wp.abs(tau * qd)
@@ -167,9 +171,13 @@ def post_step(
         point = wp.vec3(sensordata_in[worldid, wrench_adr + 7], sensordata_in[worldid, wrench_adr + 8],
                         sensordata_in[worldid, wrench_adr + 9])
         torque = torque + wp.cross(point, force)
+        nacc = acc_out.shape[1] // 2
+        moment = wp.float64(step)
         for c in range(3):
             acc_out[worldid, c] += wp.float64(force[c])
             acc_out[worldid, 3 + c] += wp.float64(torque[c])
+            acc_out[worldid, nacc + c] += moment * wp.float64(force[c])
+            acc_out[worldid, nacc + 3 + c] += moment * wp.float64(torque[c])
         if assist_adr >= 0:
             res_f = wp.vec3(sensordata_in[worldid, assist_adr], sensordata_in[worldid, assist_adr + 1],
                             sensordata_in[worldid, assist_adr + 2])
@@ -178,6 +186,8 @@ def post_step(
             for c in range(3):
                 acc_out[worldid, 6 + c] += wp.float64(res_f[c])
                 acc_out[worldid, 9 + c] += wp.float64(res_t[c])
+                acc_out[worldid, nacc + 6 + c] += moment * wp.float64(res_f[c])
+                acc_out[worldid, nacc + 9 + c] += moment * wp.float64(res_t[c])
             scalar_out[worldid, step, 3] = wp.length(res_f)
             scalar_out[worldid, step, 4] = wp.length(res_t)
     if touch_out[worldid, 0] < 0:
@@ -274,17 +284,28 @@ def window_means(
     # In:
     cum_in: wp.array3d(dtype=wp.float64),
     window_in: wp.array3d(dtype=int),
+    window_coef_in: wp.array3d(dtype=wp.float64),
     # Out:
     window_mean_out: wp.array3d(dtype=wp.float64),
 ):
-    """Per frame window (sum slot of its first step, of one past its last, step count) the mean
-    of each running-sum column over the window (``tracking.metrics.window_means``); 0 in unused
-    rows (step count 0)."""
+    """Per frame window (sum slots of its steps a, c, b; its coefficients) the triangle-weighted
+    mean of each running-sum column, from the sums (columns [0, nacc)) and moments (columns
+    [nacc, 2 nacc)) at the slots (``tracking.metrics.triangle_means``); 0 in unused rows (scale 0)."""
     worldid, window, c = wp.tid()
-    count = window_in[worldid, window, 2]
-    if count <= 0:
+    scale = window_coef_in[worldid, window, 2]
+    if scale == wp.float64(0.0):
         window_mean_out[worldid, window, c] = wp.float64(0.0)
         return
-    lo = window_in[worldid, window, 0]
-    hi = window_in[worldid, window, 1]
-    window_mean_out[worldid, window, c] = (cum_in[worldid, hi, c] - cum_in[worldid, lo, c]) / wp.float64(count)
+    nacc = window_mean_out.shape[2]
+    a = window_in[worldid, window, 0]
+    mid = window_in[worldid, window, 1]
+    b = window_in[worldid, window, 2]
+    s_a = cum_in[worldid, a, c]
+    s_c = cum_in[worldid, mid, c]
+    s_b = cum_in[worldid, b, c]
+    m_a = cum_in[worldid, a, nacc + c]
+    m_c = cum_in[worldid, mid, nacc + c]
+    m_b = cum_in[worldid, b, nacc + c]
+    left = window_coef_in[worldid, window, 0]
+    right = window_coef_in[worldid, window, 1]
+    window_mean_out[worldid, window, c] = ((m_c - m_a) + left * (s_c - s_a) + right * (s_b - s_c) - (m_b - m_c)) * scale
