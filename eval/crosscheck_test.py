@@ -87,7 +87,9 @@ def test_static_stance_simulated_cop_is_com_projection(adult_male_body):
 def test_analytic_zmp_of_the_simulated_walk_is_its_contact_cop(adult_male_body):
     """E = C: A's formula and masses on the configurations MuJoCo simulated give the CoP of the
     simulator's floor forces, before and after the fall (unassisted walk at 250 Hz, every frame a
-    2 ms physics step; measured median 0.5 mm, p90 4.8 mm over 205 supported frames). At 240 Hz
+    2 ms physics step; measured median 0.36 mm, p90 1.2 mm over 205 supported frames), and at the
+    evaluation's 20 fps, where the per-frame wrench's triangle window makes the CoM part exact
+    (measured median 2.5 mm over 17 frames; 9.4 mm with a box window over the frame). At 240 Hz
     the frames are not physics steps and E is undefined."""
     from eval.crosscheck import simulate, smooth_resample
 
@@ -97,8 +99,11 @@ def test_analytic_zmp_of_the_simulated_walk_is_its_contact_cop(adult_male_body):
     assert not sim.success  # falls at ~0.76 s: the identity holds lying down as well
     stats = crosscheck(body, motion, sim=sim).statistics()
     e_c, a_c = stats["sim_zmp_vs_sim_cop_mm"], stats["zmp_vs_sim_cop_mm"]
-    assert e_c["frames"] > 150 and e_c["median"] < 2.0 and e_c["p90"] < 10.0, e_c
+    assert e_c["frames"] > 150 and e_c["median"] < 1.0 and e_c["p90"] < 4.0, e_c
     assert a_c["frames"] < e_c["frames"] / 2 and a_c["median"] > 20 * e_c["median"]  # the tracking gap
+    coarse = ground(smooth_resample(load_motion("deepmimic:walk"), 20.0), body)
+    coarse_e_c = crosscheck(body, coarse, sim=simulate(body, coarse)).statistics()["sim_zmp_vs_sim_cop_mm"]
+    assert coarse_e_c["frames"] > 10 and coarse_e_c["median"] < 5.0, coarse_e_c
     off_steps = ground(smooth_resample(load_motion("deepmimic:walk"), 240.0), body)
     off_stats = crosscheck(body, off_steps, sim=simulate(body, off_steps)).statistics()
     assert off_stats["sim_zmp_vs_sim_cop_mm"]["frames"] == 0
