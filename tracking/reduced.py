@@ -53,7 +53,8 @@ class FramePlan:
     bounds: np.ndarray = dataclasses.field(init=False)
     """(F, 3) steps (a, c, b) of each frame's window: its first step, its centre, one past its last."""
     edges: np.ndarray = dataclasses.field(init=False)
-    """(E,) distinct window steps: the device stores the running sums and moments at each (sum slot e)."""
+    """(E,) distinct window steps: the device stores the running sums and moments at each (sum
+    slot e)."""
     window: np.ndarray = dataclasses.field(init=False)
     """(F, 3) sum slots of each frame's (a, c, b)."""
     window_coef: np.ndarray = dataclasses.field(init=False)
@@ -87,8 +88,8 @@ class Reduced:
     hinge_error: np.ndarray
     """(n, F, nq - 7) |hinge angle - reference| (rad), wrapped to [0, pi]."""
     window_means: np.ndarray
-    """(n, F, 12 + 63) per-frame (triangle-weighted) window means: floor force on the body (3), its torque about the
-    origin (3), residual force (3) and torque (3), hinge torques (63)."""
+    """(n, F, 12 + 63) per-frame (triangle-weighted) window means: floor force on the body (3),
+    its torque about the origin (3), residual force (3) and torque (3), hinge torques (63)."""
     step_scalars: np.ndarray
     """(n, nstep, 5) float32 per step: sum tau^2, sum |tau|, sum |tau qd| over hinges, |residual
     force|, |residual torque|."""

@@ -34,8 +34,8 @@ Two result forms:
   ``tracking.metrics.evaluate`` reads: the state and joint positions at the reference frames,
   running sums and moments of the forces at the frame-window edges (triangle-weighted window
   means), per-step residual and effort scalars, the first divergence and the first non-foot
-  floor contact (``tracking.reduced``: ``FramePlan``, ``Reduced``); ``tracking.reduced.evaluate_reduced`` turns that into the same
-  ``TrackResult`` as ``evaluate``.
+  floor contact (``tracking.reduced``: ``FramePlan``, ``Reduced``);
+  ``tracking.reduced.evaluate_reduced`` turns that into the same ``TrackResult`` as ``evaluate``.
 
 Batches larger than the device memory allows are split (``plan_worlds``), and a batch whose
 contact or constraint buffers overflow (``Data.overflow``) is rerun with doubled buffers.
@@ -210,8 +210,8 @@ class _Engine:
     """
 
     def __init__(self, template, fields: list[str], nworld: int, nstep: int, nframe: int, nslot: int,
-                 nwindow: int, ncontrol: int, nqfrc: int, mode: str, device: str, options: WarpOptions, plan_layout,
-                 max_speed: float):
+                 nwindow: int, ncontrol: int, nqfrc: int, mode: str, device: str, options: WarpOptions,
+                 plan_layout, max_speed: float):
         import mujoco_warp as mjw  # noqa: PLC0415
 
         self.template, self.fields, self.nworld, self.nstep = template, fields, nworld, nstep
@@ -336,7 +336,8 @@ class _Engine:
                 self._iteration()
             if self.mode == "reduced":
                 self._frame_errors()
-                wp.launch(kernels.window_means, dim=self.window_mean.shape, inputs=[self.cum, self.window, self.window_coef], outputs=[self.window_mean])
+                wp.launch(kernels.window_means, dim=self.window_mean.shape,
+                          inputs=[self.cum, self.window, self.window_coef], outputs=[self.window_mean])
             if events is not None:
                 wp.record_event(events[1])
             for name in self._downloads:

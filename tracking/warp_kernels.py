@@ -2,9 +2,9 @@
 
 Per physics step the backend launches ``pre_step`` (that step's controls and applied forces,
 running sums and moments at frame-window edges, the state at reference frames, hinge-torque
-scalars), ``mujoco_warp.step``, ``post_step`` (floor wrench and residual from the sensors, joint positions
-at reference frames, divergence, first non-foot floor contact) and ``advance`` (the device step
-counter); after the loop, ``set_frame_qpos`` / ``get_frame_xpos`` around ``mujoco_warp.kinematics``
+scalars), ``mujoco_warp.step``, ``post_step`` (floor wrench and residual from the sensors, joint
+positions at reference frames, divergence, first non-foot floor contact) and ``advance`` (the
+device step counter); after the loop, ``set_frame_qpos`` / ``get_frame_xpos`` around ``mujoco_warp.kinematics``
 give the reference joint positions, ``frame_errors`` the per-frame joint and hinge errors and
 ``window_means`` each frame's triangle-weighted window means from the running sums and moments.
 Arguments are grouped as in mujoco_warp: model, data in, inputs, data out, outputs.
@@ -60,7 +60,8 @@ def pre_step(
     scalar_out: wp.array3d(dtype=float),
 ):
     """Apply step k's controls; in reduce mode record the state at time k dt and the running
-    sums and moments before step k, then add step k's hinge torques (MuJoCo's position-actuator force)."""
+    sums and moments before step k, then add step k's hinge torques (MuJoCo's position-actuator
+    force)."""
     worldid = wp.tid()
     step = step_in[0]
     row = wp.min(step, control_in.shape[1] - 1)
@@ -308,4 +309,5 @@ def window_means(
     m_b = cum_in[worldid, b, nacc + c]
     left = window_coef_in[worldid, window, 0]
     right = window_coef_in[worldid, window, 1]
-    window_mean_out[worldid, window, c] = ((m_c - m_a) + left * (s_c - s_a) + right * (s_b - s_c) - (m_b - m_c)) * scale
+    total = (m_c - m_a) + left * (s_c - s_a) + right * (s_b - s_c) - (m_b - m_c)
+    window_mean_out[worldid, window, c] = total * scale
