@@ -293,7 +293,7 @@ def main() -> int:
     ncontrol = rate_prepared[0].job.control.shape[1]
     nstep_pair = int(round(args.duration / dt))
     frames_pair = int(round(args.duration * rate_prepared[0].reference.fps)) + 1
-    # window edges: the frame steps, and the run's first and last step
+    # window slots: the frame steps and the run's ends (tracking.reduced.FramePlan.edges)
     io_pair, host_pair = wb._bytes_per_world(nstep_pair, frames_pair, frames_pair + 2, frames_pair, ncontrol, model.nq,
                                              model.nv, model.nsensordata, False, "reduced")
     cap = wb.plan_worlds(per_data + io_pair, 10**9, options, device, host_pair)

@@ -3,8 +3,8 @@
 Time bookkeeping: the state after step t is at time (t + 1) dt; the sensors of step t and the
 control of step t belong to the state at time t dt (MuJoCo computes sensors in the step's
 forward pass, before integrating). Per-frame quantities are taken at the step nearest each
-reference frame; forces are averaged over the steps within a frame period of it, weighted as the
-second central difference weighs accelerations (``frame_windows``).
+reference frame; forces are averaged over the steps between its neighbouring frames, weighted as
+the second central difference weighs accelerations (``frame_windows``).
 
 Failure (first of, before the end of the clip):
 - divergence: the rollout stopped stepping (MuJoCo raised a warning, e.g. mjWARN_BADQACC, which
@@ -96,58 +96,58 @@ def joint_positions(model, qpos: np.ndarray, body_ids: np.ndarray) -> np.ndarray
 
 
 # ---- out: per-frame arrays -------------------------------------------------------------------
-def frame_span(fps: float, dt: float) -> int:
-    """Steps between reference frames (>= 1): the half-width of each frame's force window."""
-    return max(int(round(1.0 / (fps * dt))), 1)
+def frame_windows(frame_steps: np.ndarray, nstep: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each frame's hat window over the steps: (F, 3) steps (a, c, b) and (F, 4) coefficients of
+    ``hat_means``.
 
-
-def frame_windows(frame_steps: np.ndarray, span: int, nstep: int) -> tuple[np.ndarray, np.ndarray]:
-    """Each frame's triangular window over the steps: (F, 3) step edges (a, c, b) and (F, 3)
-    coefficients (span - c, span + c, 1 / total weight) of ``triangle_means``.
-
-    Frame f at step c weighs step j by max(span - |j - c|, 0), over [a, b) = [c - span, c +
-    span) clipped to the run's steps [0, nstep). With frames every ``span`` steps this is exactly
-    the kernel of the second central difference: for semi-implicit Euler (MuJoCo's integrator),
-    (x[c + span] - 2 x[c] + x[c - span]) / (span dt)^2 is the weighted mean of the per-step
-    accelerations, so the frame's floor force is what the finite-difference ZMP of the
-    simulated motion implies (``eval.crosscheck``, point E). A frame whose window holds no
-    weight (span 1, the frame after the last step) takes the last step.
+    A frame at step c (clipped to [0, nstep]) weighs step j in [a, c) by (j - a) / (c - a) and
+    in [c, b) by (b - j) / (b - c), normalised to sum 1, where a and b are the neighbouring
+    distinct frame steps (mirrored about c at the first and last frame, then clipped to the
+    run's steps [0, nstep)). With frames every h steps the weights are max(h - |j - c|, 0) / h^2,
+    exactly the kernel of the second central difference: for semi-implicit Euler (MuJoCo's
+    integrator), (x[c + h] - 2 x[c] + x[c - h]) / (h dt)^2 is this mean of the per-step
+    accelerations, so a frame's floor force is the one the finite-difference ZMP of the simulated
+    motion implies (``eval.crosscheck``, point E). A frame whose window holds no weight (frames
+    every step, the frame after the last step) takes the last step.
     """
-    c = np.clip(np.asarray(frame_steps, dtype=np.int64), 0, nstep)
-    c = np.where((span == 1) & (c >= nstep), nstep - 1, c)
-    a, b = np.maximum(c - span, 0), np.minimum(c + span, nstep)
-    # left steps [a, c) weigh j - c + span (from a - c + span up to span - 1), right steps [c, b)
-    # weigh c + span - j (from span down to c + span - b + 1)
-    left = _arithmetic_sum(a - c + span, np.full_like(c, span - 1))
-    right = _arithmetic_sum(c + span - b + 1, np.full_like(c, span))
-    coef = np.stack([span - c, span + c, 1.0 / (left + right)], axis=1).astype(np.float64)
-    return np.stack([a, c, b], axis=1), coef
+    steps = np.clip(np.asarray(frame_steps, dtype=np.int64), 0, nstep)
+    unique, inverse = np.unique(steps, return_inverse=True)
+    gaps = np.diff(unique)
+    first, last = (gaps[0], gaps[-1]) if len(gaps) else (1, 1)
+    c = unique
+    a = np.maximum(np.concatenate([[c[0] - first], c[:-1]]), 0)
+    b = np.minimum(np.concatenate([c[1:], [c[-1] + last]]), nstep)
+    empty = (b == c) & (c - a <= 1)  # no weight: frames every step, the last after the last step
+    c = np.where(empty, nstep - 1, c)
+    a, b = np.where(empty, c, a), np.where(empty, nstep, b)
+    left, right = c - a, b - c
+    weight = np.maximum(left - 1, 0) / 2 + np.where(right > 0, (right + 1) / 2, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        l_slope = np.where(left > 0, 1.0 / (left * weight), 0.0)
+        r_slope = np.where(right > 0, 1.0 / (right * weight), 0.0)
+    coef = np.stack([l_slope, -a * l_slope, b * r_slope, r_slope], axis=1)
+    return np.stack([a, c, b], axis=1)[inverse], coef[inverse]
 
 
-def _arithmetic_sum(first: np.ndarray, last: np.ndarray) -> np.ndarray:
-    """first + (first + 1) + ... + last, 0 where last < first."""
-    return np.where(last >= first, (first + last) * (last - first + 1) // 2, 0)
-
-
-def triangle_means(sums: np.ndarray, moments: np.ndarray, coef: np.ndarray) -> np.ndarray:
+def hat_means(sums: np.ndarray, moments: np.ndarray, coef: np.ndarray) -> np.ndarray:
     """Window means from the running sums S(k) = sum_{j<k} x_j and moments M(k) = sum_{j<k} j x_j
-    at each window's edges (a, c, b) on axis -2 (..., 3, C), and its ``frame_windows``
-    coefficients (..., 3): the same arithmetic as ``warp_kernels.window_means``."""
+    at each window's steps (a, c, b) on axis -2 (..., 3, C), and its ``frame_windows``
+    coefficients (..., 4): the same arithmetic as ``warp_kernels.window_means``."""
     s_a, s_c, s_b = sums[..., 0, :], sums[..., 1, :], sums[..., 2, :]
     m_a, m_c, m_b = moments[..., 0, :], moments[..., 1, :], moments[..., 2, :]
-    left, right, scale = coef[..., 0:1], coef[..., 1:2], coef[..., 2:3]
-    return ((m_c - m_a) + left * (s_c - s_a) + right * (s_b - s_c) - (m_b - m_c)) * scale
+    l1, l0, r0, r1 = (coef[..., k:k + 1] for k in range(4))
+    return l1 * (m_c - m_a) + l0 * (s_c - s_a) + r0 * (s_b - s_c) - r1 * (m_b - m_c)
 
 
-def frame_means(values: np.ndarray, frame_steps: np.ndarray, span: int) -> np.ndarray:
-    """Triangle-weighted mean (``frame_windows``) of per-step values (nstep, ...) at each frame."""
+def frame_means(values: np.ndarray, frame_steps: np.ndarray) -> np.ndarray:
+    """Hat-weighted mean (``frame_windows``) of per-step values (nstep, ...) at each frame."""
     n = values.shape[0]
     flat = values.reshape(n, -1)
     zero = np.zeros((1, flat.shape[1]))
     sums = np.concatenate([zero, np.cumsum(flat, axis=0)])
     moments = np.concatenate([zero, np.cumsum(np.arange(n)[:, None] * flat, axis=0)])
-    edges, coef = frame_windows(frame_steps, span, n)
-    means = triangle_means(sums[edges], moments[edges], coef)
+    edges, coef = frame_windows(frame_steps, n)
+    means = hat_means(sums[edges], moments[edges], coef)
     return means.reshape((len(frame_steps),) + values.shape[1:])
 
 
@@ -312,8 +312,7 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
     residual = trajectory.sensordata[:, layout.assist_sensor]
     if residual.shape[1] == 0:
         residual = np.zeros((nstep, 6))
-    span = frame_span(ref.fps, dt)
-    mean_force, mean_torque = frame_means(force, steps, span), frame_means(torque_o, steps, span)
+    mean_force, mean_torque = frame_means(force, steps), frame_means(torque_o, steps)
     weight = layout.mass * GRAVITY
     arrays = {
         "frame_times": ref.frame_times,
@@ -324,9 +323,9 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
         "ground_force": mean_force,
         "ground_torque": mean_torque,
         "cop": center_of_pressure(mean_force, mean_torque, config.min_support_fraction * weight),
-        "residual_force": frame_means(residual[:, :3], steps, span),
-        "residual_torque": frame_means(residual[:, 3:], steps, span),
-        "joint_torque": frame_means(tau, steps, span),
+        "residual_force": frame_means(residual[:, :3], steps),
+        "residual_torque": frame_means(residual[:, 3:], steps),
+        "joint_torque": frame_means(tau, steps),
     }
     frames = steps < end
     f_mean, f_p95 = _stats(np.linalg.norm(residual[:end, :3], axis=1))

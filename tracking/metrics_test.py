@@ -10,7 +10,6 @@ from tracking.metrics import (
     center_of_pressure,
     find_divergence,
     frame_means,
-    frame_span,
     ground_wrench,
     percentile,
     replay_warnings,
@@ -68,30 +67,60 @@ def test_center_of_pressure_formula():
     assert np.allclose(cop[0], p[:2]) and np.isnan(cop[1]).all()
 
 
-def test_frame_means_are_triangle_weighted():
-    """Weights span - |j - c| over the run's steps: a linear signal keeps its value where the
-    window is whole; clipped windows weigh what remains; span 1 takes the frame's own step."""
+def _direct_frame_means(values: np.ndarray, frame_steps) -> np.ndarray:
+    """frame_windows' definition, one weight per step: hats between the neighbouring distinct
+    frame steps (mirrored at the ends, clipped to the run)."""
+    n = len(values)
+    unique = np.unique(np.clip(frame_steps, 0, n))
+    out = []
+    for c in np.clip(frame_steps, 0, n):
+        k = int(np.searchsorted(unique, c))
+        before = unique[k - 1] if k > 0 else c - (unique[1] - c if len(unique) > 1 else 1)
+        after = unique[k + 1] if k + 1 < len(unique) else c + (c - unique[k - 1] if len(unique) > 1 else 1)
+        j = np.arange(n)
+        w = np.where(j < c, (j - before) / (c - before), (after - j) / (after - c) if after > c else 0.0)
+        w = np.clip(np.where((j >= before) & (j < after), w, 0.0), 0.0, None)
+        if w.sum() == 0:
+            w = (j == n - 1).astype(float)  # no weight: the last step
+        out.append((w[:, None] * values).sum(0) / w.sum())
+    return np.array(out)
+
+
+@pytest.mark.parametrize(("frame_steps", "nstep"), [
+    ([0, 5, 9, 10], 10),                       # irregular, the last frame after the last step
+    (np.arange(11), 10),                       # frames every step
+    ([0, 0, 3, 7, 7, 9], 10),                  # repeated frames (a clip resampled up)
+    ((np.arange(31) / 30.0012 / 0.002).round().astype(int), 500),  # DeepMimic's 30 fps on 2 ms steps
+    ([4], 10),                                 # one frame
+])
+def test_frame_means_are_hat_weighted(frame_steps, nstep):
+    values = np.random.default_rng(0).normal(size=(nstep, 2))
+    np.testing.assert_allclose(frame_means(values, np.asarray(frame_steps)),
+                               _direct_frame_means(values, np.asarray(frame_steps)), rtol=0, atol=1e-10)
+
+
+def test_frame_means_keep_a_linear_signal():
+    """Within the run a hat window is symmetric about a regular frame, so a linear signal keeps
+    its value there; at the ends it weighs what remains."""
     values = np.arange(10.0)[:, None]
-    means = frame_means(values, np.array([0, 5, 9, 10]), 2)
-    # frame 0: steps 0, 1 weigh 2, 1; frame 9: steps 8, 9 weigh 1, 2; frame 10 (after the last step): step 9
-    assert np.allclose(means[:, 0], [1 / 3, 5.0, (8 * 1 + 9 * 2) / 3, 9.0])
-    assert np.allclose(frame_means(values, np.array([0, 4, 10]), 1)[:, 0], [0.0, 4.0, 9.0])
+    means = frame_means(values, np.array([0, 2, 4, 6, 8, 10]))[:, 0]
+    assert np.allclose(means[1:5], [2, 4, 6, 8]) and np.isclose(means[0], 1 / 3) and np.isclose(means[5], 9.0)
 
 
 def test_frame_means_of_accelerations_are_the_second_difference():
     """Semi-implicit Euler (MuJoCo's): the frame mean of the per-step accelerations equals the
-    second central difference of the positions at frames ``span`` steps apart, to rounding,
-    the identity the cross-check's point E rests on."""
-    dt, span, nstep = 0.002, 25, 500
+    second central difference of the positions at frames h steps apart, to rounding, the
+    identity the cross-check's point E rests on."""
+    dt, h, nstep = 0.002, 25, 500
     acc = np.random.default_rng(0).normal(size=nstep)
     vel, pos = np.zeros(nstep + 1), np.zeros(nstep + 1)
     for k in range(nstep):
         vel[k + 1] = vel[k] + dt * acc[k]
         pos[k + 1] = pos[k] + dt * vel[k + 1]
-    centre = np.arange(span, nstep - span + 1, span)
-    second = (pos[centre + span] - 2 * pos[centre] + pos[centre - span]) / (span * dt) ** 2
-    np.testing.assert_allclose(frame_means(acc[:, None], centre, span)[:, 0], second, rtol=0, atol=1e-9)
-    assert frame_span(20.0, dt) == span and frame_span(1000.0, dt) == 1
+    frames = np.arange(0, nstep + 1, h)
+    centre = frames[1:-1]
+    second = (pos[centre + h] - 2 * pos[centre] + pos[centre - h]) / (h * dt) ** 2
+    np.testing.assert_allclose(frame_means(acc[:, None], frames)[1:-1, 0], second, rtol=0, atol=1e-9)
 
 
 def test_find_divergence():

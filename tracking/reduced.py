@@ -37,9 +37,6 @@ class FramePlan:
 
     frame_steps: np.ndarray
     """(F,) step index of each reference frame (``Reference.frame_steps``)."""
-    span: int
-    """Steps between frames: the half-width of each frame's triangular force window
-    (``tracking.metrics.frame_windows``)."""
     layout: object
     """``tracking.controller.Layout`` of the job's model (sensor addresses, SMPL body ids)."""
     ref_qpos: np.ndarray
@@ -58,12 +55,12 @@ class FramePlan:
     window: np.ndarray = dataclasses.field(init=False)
     """(F, 3) sum slots of each frame's (a, c, b)."""
     window_coef: np.ndarray = dataclasses.field(init=False)
-    """(F, 3) their ``frame_windows`` coefficients: the device combines the sums and moments at the
-    slots with them (``warp_kernels.window_means``, as ``tracking.metrics.triangle_means``)."""
+    """(F, 4) their ``frame_windows`` coefficients: the device combines the sums and moments at the
+    slots with them (``warp_kernels.window_means``, as ``tracking.metrics.hat_means``)."""
 
     def __post_init__(self) -> None:
         self.unique_steps, self.frame_index = np.unique(self.frame_steps, return_inverse=True)
-        self.bounds, self.window_coef = tm.frame_windows(self.frame_steps, self.span, self.nstep)
+        self.bounds, self.window_coef = tm.frame_windows(self.frame_steps, self.nstep)
         self.edges, inverse = np.unique(self.bounds, return_inverse=True)
         self.window = inverse.reshape(self.bounds.shape)
 
@@ -88,7 +85,7 @@ class Reduced:
     hinge_error: np.ndarray
     """(n, F, nq - 7) |hinge angle - reference| (rad), wrapped to [0, pi]."""
     window_means: np.ndarray
-    """(n, F, 12 + 63) per-frame (triangle-weighted) window means: floor force on the body (3),
+    """(n, F, 12 + 63) per-frame (hat-weighted) window means: floor force on the body (3),
     its torque about the origin (3), residual force (3) and torque (3), hinge torques (63)."""
     step_scalars: np.ndarray
     """(n, nstep, 5) float32 per step: sum tau^2, sum |tau|, sum |tau qd| over hinges, |residual
@@ -128,8 +125,8 @@ class Reduced:
 def frame_plan(prepared) -> FramePlan:
     """The FramePlan of a ``tracking.rollout.Prepared`` item (windows as ``metrics.evaluate``)."""
     ref = prepared.reference
-    return FramePlan(frame_steps=np.asarray(ref.frame_steps), span=tm.frame_span(ref.fps, ref.dt),
-                     layout=prepared.layout, ref_qpos=ref.qpos[ref.frame_steps], nstep=ref.nstep)
+    return FramePlan(frame_steps=np.asarray(ref.frame_steps), layout=prepared.layout,
+                     ref_qpos=ref.qpos[ref.frame_steps], nstep=ref.nstep)
 
 
 def evaluate_reduced(prepared, reduced: Reduced, config, backend: str = "warp"):

@@ -91,9 +91,9 @@ FRAME_ARRAYS: dict[str, str] = {
     "joint_torque": "(F, 63) hinge actuator torques (N m), mean over the frame",
 }
 """Per-frame arrays of a TrackResult and their meaning ("mean over the frame": over the
-physics steps within one frame period of that frame's step, weighted as the second central
-difference weighs accelerations, ``tracking.metrics.frame_windows``, so that the frame's floor
-wrench is the one the finite-difference motion at the frame rate implies)."""
+physics steps between the neighbouring frames, weighted as the second central difference
+weighs accelerations, ``tracking.metrics.frame_windows``, so that the frame's floor wrench is the
+one the finite-difference motion at the frame rate implies)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -32,7 +32,7 @@ Two result forms:
   unchanged); its memory grows with nstep x nworld, so it is meant for tests and small batches.
 - ``track(items)`` / ``WarpBackend.run_reduced`` reduce on the device to what
   ``tracking.metrics.evaluate`` reads: the state and joint positions at the reference frames,
-  running sums and moments of the forces at the frame-window edges (triangle-weighted window
+  running sums and moments of the forces at the frame-window edges (hat-weighted window
   means), per-step residual and effort scalars, the first divergence and the first non-foot
   floor contact (``tracking.reduced``: ``FramePlan``, ``Reduced``);
   ``tracking.reduced.evaluate_reduced`` turns that into the same ``TrackResult`` as ``evaluate``.
@@ -411,7 +411,7 @@ def _array_specs(nstep: int, nframe: int, nslot: int, nwindow: int, ncontrol: in
               "touch": ((2,), int)}
     reduced = {"acc": ((2 * nacc,), wp.float64), "cum_slot": ((nstep + 1,), int), "frame_slot": ((nstep + 1,), int),
                "cum": ((nslot, 2 * nacc), wp.float64), "window": ((nwindow, 3), int),
-               "window_coef": ((nwindow, 3), wp.float64),
+               "window_coef": ((nwindow, 4), wp.float64),
                "window_mean": ((nwindow, nacc), wp.float64), "frame_qpos": ((nframe, nq), float),
                "frame_xpos": ((nframe, NUM_JOINTS), wp.vec3), "ref_qpos": ((nframe, nq), float),
                "ref_xpos": ((nframe, NUM_JOINTS), wp.vec3), "joint_error": ((nframe, NUM_JOINTS), float),
@@ -773,8 +773,8 @@ def _fill_plans(plans, idx: list[int], jobs, engine: _Engine) -> None:
     frame_slot.fill(-1)
     ref_qpos.fill(0.0)
     ref_qpos[:, :, 3] = 1.0  # unit quaternions in unused rows
-    window.fill(0)
-    coef.fill(0.0)  # scale 0: an unused row's mean is 0
+    window.fill(-1)  # an unused row's mean is 0
+    coef.fill(0.0)
     for w, i in enumerate(idx):
         plan = plans[i]
         if plan.nstep != jobs[i].nstep:

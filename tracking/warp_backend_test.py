@@ -120,7 +120,7 @@ def test_reduced_equals_full_evaluation(runs):
             x, y = getattr(a.metrics, name), getattr(b.metrics, name)
             assert abs(x - y) <= 1e-4 * abs(x) + 1e-6, name
         end = np.inf if a.metrics.time_to_fall_s is None else a.metrics.time_to_fall_s
-        before = a.arrays["frame_times"] + 0.5 / p.reference.fps < end  # windows before any failure
+        before = a.arrays["frame_times"] + 0.5 / p.reference.fps < end  # frames before any failure
         assert before.sum() >= 2
         for key in ("qpos", "ground_force", "ground_torque", "cop", "residual_force", "joint_torque"):
             assert np.allclose(a.arrays[key][before], b.arrays[key][before], rtol=1e-4, atol=1e-3,

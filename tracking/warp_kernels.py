@@ -6,7 +6,7 @@ scalars), ``mujoco_warp.step``, ``post_step`` (floor wrench and residual from th
 positions at reference frames, divergence, first non-foot floor contact) and ``advance`` (the
 device step counter); after the loop, ``set_frame_qpos`` / ``get_frame_xpos`` around ``mujoco_warp.kinematics``
 give the reference joint positions, ``frame_errors`` the per-frame joint and hinge errors and
-``window_means`` each frame's triangle-weighted window means from the running sums and moments.
+``window_means`` each frame's hat-weighted window means from the running sums and moments.
 Arguments are grouped as in mujoco_warp: model, data in, inputs, data out, outputs.
 
 Per-step and per-frame arrays are world-major ([world, step or frame, ...]): each world's rows
@@ -289,16 +289,15 @@ def window_means(
     # Out:
     window_mean_out: wp.array3d(dtype=wp.float64),
 ):
-    """Per frame window (sum slots of its steps a, c, b; its coefficients) the triangle-weighted
+    """Per frame window (sum slots of its steps a, c, b; its four coefficients) the hat-weighted
     mean of each running-sum column, from the sums (columns [0, nacc)) and moments (columns
-    [nacc, 2 nacc)) at the slots (``tracking.metrics.triangle_means``); 0 in unused rows (scale 0)."""
+    [nacc, 2 nacc)) at the slots (``tracking.metrics.hat_means``); 0 in unused rows (slot -1)."""
     worldid, window, c = wp.tid()
-    scale = window_coef_in[worldid, window, 2]
-    if scale == wp.float64(0.0):
+    a = window_in[worldid, window, 0]
+    if a < 0:
         window_mean_out[worldid, window, c] = wp.float64(0.0)
         return
     nacc = window_mean_out.shape[2]
-    a = window_in[worldid, window, 0]
     mid = window_in[worldid, window, 1]
     b = window_in[worldid, window, 2]
     s_a = cum_in[worldid, a, c]
@@ -307,7 +306,9 @@ def window_means(
     m_a = cum_in[worldid, a, nacc + c]
     m_c = cum_in[worldid, mid, nacc + c]
     m_b = cum_in[worldid, b, nacc + c]
-    left = window_coef_in[worldid, window, 0]
-    right = window_coef_in[worldid, window, 1]
-    total = (m_c - m_a) + left * (s_c - s_a) + right * (s_b - s_c) - (m_b - m_c)
-    window_mean_out[worldid, window, c] = total * scale
+    l1 = window_coef_in[worldid, window, 0]
+    l0 = window_coef_in[worldid, window, 1]
+    r0 = window_coef_in[worldid, window, 2]
+    r1 = window_coef_in[worldid, window, 3]
+    mean = l1 * (m_c - m_a) + l0 * (s_c - s_a) + r0 * (s_b - s_c) - r1 * (m_b - m_c)
+    window_mean_out[worldid, window, c] = mean
