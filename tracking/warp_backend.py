@@ -75,6 +75,7 @@ _REDUCED_INPUTS = ("cum_slot", "frame_slot", "ref_qpos", "window", "window_coef"
 _REDUCED_OUTPUTS = ("window_mean", "frame_qpos", "joint_error", "relative_error", "hinge_error", "scalars", "diverged",
                     "touch")
 _FULL_OUTPUTS = ("states", "sensors")
+_REDUCTIONS = "reductions"  # key of the captured graph of _Engine._reductions
 _MODEL_PREFIX = "model."  # host buffer names of the batched model fields
 
 
@@ -249,7 +250,7 @@ class _Engine:
         self._next = 0
         self.bytes_per_world = 0
         """Device bytes per world it was planned with (set by its builder, for BatchReport)."""
-        self.graph = None
+        self._graphs: dict = {}  # captured CUDA graphs (``_captured``)
         self.warm = False
 
     def staging(self, name: str) -> np.ndarray:
@@ -313,31 +314,39 @@ class _Engine:
                 wp.copy(getattr(self.m, name), host[_MODEL_PREFIX + name])
             for name in self._uploads:
                 wp.copy(getattr(self, name), host[name])
-            warmup = 0.0
             use_graph = self.options.cuda_graph and self.cuda
-            if not self.warm or (use_graph and self.graph is None):
+            replays, rest = divmod(iterations, self.options.graph_steps) if use_graph else (0, iterations)
+            # on CUDA: graphs of graph_steps steps, of the remainder, of the reductions after the loop
+            keys = ([self.options.graph_steps] + [rest] * (rest > 0) + [_REDUCTIONS] * (self.mode == "reduced")
+                    if use_graph else [])
+            warmup = 0.0
+            if not self.warm or any(key not in self._graphs for key in keys):
                 t_warm = time.perf_counter()
                 if not self.warm:
                     self._reset()
                     self._iteration()  # compiles and loads every module before any capture
+                    if _REDUCTIONS in keys:
+                        self._reductions()
                     wp.synchronize_device()
                     self.warm = True
-                if use_graph and self.graph is None:
-                    with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
-                        for _ in range(self.options.graph_steps):
-                            self._iteration()
-                    self.graph = capture.graph
+                for key in keys:
+                    self._captured(key)
                 warmup = time.perf_counter() - t_warm
             self._reset()
-            replays, rest = divmod(iterations, self.options.graph_steps) if use_graph else (0, iterations)
-            for _ in range(replays):
-                wp.capture_launch(self.graph)
-            for _ in range(rest):  # launched one by one: cheaper than a whole graph past the end
-                self._iteration()
-            if self.mode == "reduced":
-                self._frame_errors()
-                wp.launch(kernels.window_means, dim=self.window_mean.shape,
-                          inputs=[self.cum, self.window, self.window_coef], outputs=[self.window_mean])
+            if use_graph:
+                # graph launches only: with the remainder's steps and the reference FK of every
+                # frame launched one by one (thousands of launches), ``launch`` took as long as
+                # the device did (H200, 8192 worlds: 2.74 s of 2.74), leaving nothing to overlap;
+                # CUDA's launch queue filling up is the likely cause
+                for _ in range(replays):
+                    wp.capture_launch(self._graphs[keys[0]])
+                for key in keys[1:]:
+                    wp.capture_launch(self._graphs[key])
+            else:
+                for _ in range(iterations):
+                    self._iteration()
+                if self.mode == "reduced":
+                    self._reductions()
             if events is not None:
                 wp.record_event(events[1])
             for name in self._downloads:
@@ -359,6 +368,25 @@ class _Engine:
             copy_seconds = wp.get_event_elapsed_time(events[1], events[2], synchronize=False) / 1e3
         overflow = int(np.bitwise_or.reduce(self._slots[launched.slot]["overflow"].numpy() & _OVERFLOW_FATAL))
         return overflow, seconds, copy_seconds
+
+    def _captured(self, what: int | str) -> None:
+        """Capture the CUDA graph of ``what`` steps, or of the reductions after the loop
+        (``_REDUCTIONS``), into ``_graphs`` unless it is there."""
+        if what in self._graphs:
+            return
+        with wp.ScopedCapture(device=self.device, force_module_load=False) as capture:
+            if what == _REDUCTIONS:
+                self._reductions()
+            else:
+                for _ in range(what):
+                    self._iteration()
+        self._graphs[what] = capture.graph
+
+    def _reductions(self) -> None:
+        """After the loop (reduced mode): per-frame errors and window means."""
+        self._frame_errors()
+        wp.launch(kernels.window_means, dim=self.window_mean.shape,
+                  inputs=[self.cum, self.window, self.window_coef], outputs=[self.window_mean])
 
     def _frame_errors(self) -> None:
         """Per-frame joint and hinge errors: MuJoCo positions of the SMPL bodies at every
