@@ -335,7 +335,7 @@ class _Engine:
             self._reset()
             if use_graph:
                 # graph launches only: with the remainder's steps and the reference FK of every
-                # frame launched one by one (thousands of launches), ``launch`` took as long as
+                # frame launched one by one (hundreds of launches), ``launch`` took as long as
                 # the device did (H200, 8192 worlds: 2.74 s of 2.74), leaving nothing to overlap;
                 # CUDA's launch queue filling up is the likely cause
                 for _ in range(replays):
