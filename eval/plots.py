@@ -107,8 +107,6 @@ def plot_topdown(result, path: str | Path, title: str = "") -> None:
     _save(plt, fig, path)
 
 
-
-
 def plot_crosscheck(result, out: str | Path, prefix: str, title: str = "") -> list[tuple[Path, str]]:
     """The cross-check's plots as ``<out>/<prefix>_{timeseries,topdown,simulated}.png`` (the last
     when the result has E), each with a caption."""

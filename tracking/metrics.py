@@ -312,7 +312,9 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
     residual = trajectory.sensordata[:, layout.assist_sensor]
     if residual.shape[1] == 0:
         residual = np.zeros((nstep, 6))
-    mean_force, mean_torque = frame_means(force, steps), frame_means(torque_o, steps)
+    # one pass over the per-step columns, in the device accumulator's order (warp_kernels.NACC_FIXED)
+    means = frame_means(np.concatenate([force, torque_o, residual, tau], axis=1), steps)
+    mean_force, mean_torque = means[:, 0:3], means[:, 3:6]
     weight = layout.mass * GRAVITY
     arrays = {
         "frame_times": ref.frame_times,
@@ -323,9 +325,9 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
         "ground_force": mean_force,
         "ground_torque": mean_torque,
         "cop": center_of_pressure(mean_force, mean_torque, config.min_support_fraction * weight),
-        "residual_force": frame_means(residual[:, :3], steps),
-        "residual_torque": frame_means(residual[:, 3:], steps),
-        "joint_torque": frame_means(tau, steps),
+        "residual_force": means[:, 6:9],
+        "residual_torque": means[:, 9:12],
+        "joint_torque": means[:, 12:],
     }
     frames = steps < end
     f_mean, f_p95 = _stats(np.linalg.norm(residual[:end, :3], axis=1))
