@@ -205,7 +205,12 @@ def breakdown(reports: list, wall: float) -> str:
              "launch": sum(r.launch_seconds for r in reports), "waiting on device": sum(r.wait_seconds for r in reports),
              "outputs": sum(r.output_seconds for r in reports)}
     parts["rest"] = wall - sum(parts.values())
-    return f"device {device:.2f} | host: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items())
+    phases = {}
+    for r in reports:
+        for k, v in r.launch_phases.items():
+            phases[k] = phases.get(k, 0.0) + v
+    return (f"device {device:.2f} | host: " + ", ".join(f"{k} {v:.2f}" for k, v in parts.items())
+            + " | launch: " + ", ".join(f"{k} {v:.2f}" for k, v in phases.items()))
 
 
 def cpu_rate(prepared: list, threads: int, nstep: int) -> float:

@@ -314,6 +314,7 @@ class _Engine:
                 wp.copy(getattr(self.m, name), host[_MODEL_PREFIX + name])
             for name in self._uploads:
                 wp.copy(getattr(self, name), host[name])
+            t_uploads = time.perf_counter()
             use_graph = self.options.cuda_graph and self.cuda
             replays, rest = divmod(iterations, self.options.graph_steps) if use_graph else (0, iterations)
             # on CUDA: graphs of graph_steps steps, of the remainder, of the reductions after the loop
@@ -332,7 +333,9 @@ class _Engine:
                 for key in keys:
                     self._captured(key)
                 warmup = time.perf_counter() - t_warm
+            t_reset = time.perf_counter()
             self._reset()
+            t_loop = time.perf_counter()
             if use_graph:
                 # graph launches only: with the remainder's steps and the reference FK of every
                 # frame launched one by one (hundreds of launches), ``launch`` took as long as
@@ -347,6 +350,7 @@ class _Engine:
                     self._iteration()
                 if self.mode == "reduced":
                     self._reductions()
+            t_downloads = time.perf_counter()
             if events is not None:
                 wp.record_event(events[1])
             for name in self._downloads:
@@ -354,7 +358,10 @@ class _Engine:
             wp.copy(host["overflow"], self.d.overflow)
             if events is not None:
                 wp.record_event(events[2])
-        return _Launched(slot, warmup, time.perf_counter() - t0 - warmup)
+            t_end = time.perf_counter()
+        phases = {"uploads": t_uploads - t0, "reset": t_loop - t_reset, "loop": t_downloads - t_loop,
+                  "downloads": t_end - t_downloads}
+        return _Launched(slot, warmup, t_end - t0 - warmup, phases)
 
     def wait(self, launched: "_Launched") -> tuple[int, float, float]:
         """Block until a launched batch's outputs are on the host: (its fatal overflow bits,
@@ -416,6 +423,8 @@ class _Launched:
     """Host seconds compiling and capturing (the engine's first batch only)."""
     host_seconds: float
     """Host seconds enqueuing it (on warp's CPU device: running it)."""
+    phases: dict[str, float]
+    """``host_seconds`` by phase: uploads, reset, loop (simulation and reductions), downloads."""
 
 
 def _fill_rows(out: np.ndarray, values: np.ndarray) -> None:
@@ -566,6 +575,9 @@ class BatchReport:
     """Host seconds filling the batch's host input buffers (``_batch_inputs``)."""
     launch_seconds: float = 0.0
     """Host seconds enqueuing it (on warp's CPU device: running it)."""
+    launch_phases: dict[str, float] = dataclasses.field(default_factory=dict)
+    """``launch_seconds`` by phase (uploads, reset, loop, downloads): where enqueuing blocked,
+    if it did."""
     copy_seconds: float = 0.0
     """Device seconds copying its outputs to the host."""
     wait_seconds: float = 0.0
@@ -708,7 +720,7 @@ class WarpBackend:
                         launched = engine.launch(nstep)
                         report = BatchReport(engine.nworld, len(idx), nstep, 0.0, engine.bytes_per_world,
                                              doubling, build + launched.warmup_seconds, input_seconds,
-                                             launched.host_seconds)
+                                             launched.host_seconds, launch_phases=launched.phases)
                         build = 0.0
                         previous, flight = flight, (idx, launched, report)
                         if previous is not None:
