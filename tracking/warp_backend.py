@@ -689,7 +689,7 @@ class WarpBackend:
             nstep_max = jobs[members[0]].nstep
             ncontrol = jobs[members[0]].control.shape[1]
             qfrc = getattr(jobs[members[0]], "qfrc_applied", None) is not None
-            nframe = max(len(np.unique(plans[i].frame_steps)) for i in members) if plans else 1
+            nframe = max(len(plans[i].unique_steps) for i in members) if plans else 1
             nslot = max(len(plans[i].edges) for i in members) if plans else 1
             nwindow = max(len(plans[i].frame_steps) for i in members) if plans else 1
             layout = plans[members[0]].layout if plans else None
