@@ -189,6 +189,10 @@ def test_batch_split_gives_same_results(runs):
     split = backend.run_reduced(jobs, plans)
     assert [r.nworld for r in backend.reports] == [1, 1]
     assert backend.reports[0].build_seconds > 0 and backend.reports[1].build_seconds == 0  # one engine
+    for report in backend.reports:  # launch's phases account for its seconds (the warm-up apart)
+        assert set(report.launch_phases) == {"uploads", "reset", "loop", "downloads"}
+        assert sum(report.launch_phases.values()) == pytest.approx(report.launch_seconds, rel=0.05, abs=1e-3)
+        assert report.launch_phases["loop"] > 0.5 * report.launch_seconds  # on warp's CPU device it runs there
     for a, b in zip(split, runs["reduced"][:2]):
         assert np.allclose(a.frame_qpos, b.frame_qpos, atol=1e-6)
         assert np.allclose(a.window_means, b.window_means, rtol=1e-4, atol=1e-2)  # float32, batch-size order
