@@ -28,9 +28,9 @@ from tracking.result import TrackResult
 # reuses from chunk to chunk instead of faulting in fresh pages (ours, measured: 2.8 s per GiB of
 # fresh pages on the 2-core CI machine, against 0.15 s to rewrite them).
 _EVALUATE_CHUNK = 128
-# Distinct (frame steps, nstep) whose FramePlan windows are kept (``_windows``): ours, a few
-# hundred bytes each; a batch of clips of few lengths needs few.
-_WINDOW_CACHE = 1024
+# Distinct (frame steps, nstep) whose FramePlan windows are kept (``_windows``): ours; ~100 bytes
+# a frame (a 10 s clip at 30 fps: 30 KB), and a run of clips of a few lengths needs a few.
+_WINDOW_CACHE = 256
 
 
 # ---- the plan and the outcome -----------------------------------------------------------------
