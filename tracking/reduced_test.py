@@ -43,3 +43,17 @@ def test_frame_slots_cover_each_distinct_step_once():
     np.testing.assert_array_equal(plan.unique_steps, [1, 4, 9])
     np.testing.assert_array_equal(plan.unique_steps[plan.frame_index], plan.frame_steps)
     assert plan.shape_key == (10, 5)
+
+
+def test_plans_share_read_only_windows_per_steps_and_length():
+    """Plans of equal frame steps (in any integer dtype) and nstep share their cached windows,
+    which no caller can change; the same steps in a longer run (the last window unclipped) have
+    their own."""
+    steps = np.arange(0, 201, 25)
+    a, b = _plan(steps, 200), _plan(steps.astype(np.int32), 200)
+    assert a.window_coef is b.window_coef and a.edges is b.edges
+    with pytest.raises(ValueError, match="read-only"):
+        a.window_coef[0, 0] = 1.0
+    longer = _plan(steps, 230)
+    assert longer.bounds[-1, 2] == 225 and a.bounds[-1, 2] == 200
+    np.testing.assert_array_equal(longer.bounds[:-1], a.bounds[:-1])
