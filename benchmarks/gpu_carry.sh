@@ -5,7 +5,8 @@
 #   .gpucarry/c2: warp.so part 2, warp's Python files, the other wheels -> benchmarks/gpu_call2.sh
 # Needs .whl/ with the Python 3.12 wheels of docs/gpu.md and .bodycache/ filled by
 # `HUMOS_SIM_CACHE_DIR=.bodycache humos-sim train --config demo-small --prepare-only` (and the
-# published config's, for its train-step benchmark). Keep both folders git-ignored.
+# published config's, for its train-step benchmark). A warpcache.tar.xz that gpu_call2.sh returned
+# (WARPCACHE=path) joins c2: its kernels then load instead of compiling. Keep both folders git-ignored.
 set -euo pipefail
 WHEELS=${WHEELS:-.whl}
 CARRY=${CARRY:-.gpucarry}
@@ -28,4 +29,5 @@ tar -C .bodycache -cJf "$CARRY/c1/bodies.tar.xz" .
 # mujoco-studio (the viewer, 8.7 MB) is a declared dependency that `import mujoco` does not load.
 cp "$WHEELS"/mujoco-[0-9]*.whl "$WHEELS"/mujoco_warp-*.whl "$WHEELS"/pyopengl-*.whl "$WHEELS"/glfw-*.whl \
    "$CARRY/c2/"
+if [ -n "${WARPCACHE:-}" ]; then cp "$WARPCACHE" "$CARRY/c2/warpcache.tar.xz"; fi
 du -sb "$CARRY/c1" "$CARRY/c2"
