@@ -31,8 +31,10 @@ timeout "$LEFT" python3 benchmarks/tracking_gpu.py "$@" 2>&1 | grep -v Warning |
 RC=$?
 # what a later call can carry beside c2's ~46 MB and the ~11 MB repository, under its 64 MiB
 WARPCACHE_MAX_BYTES=${WARPCACHE_MAX_BYTES:-10000000}
-tar -C /tmp/warpcache --exclude='*.cu' --exclude='*.cpp' -cf - . | xz -T0 -6 > /tmp/warpcache.tar.xz
-SIZE=$(stat -c %s /tmp/warpcache.tar.xz)
-echo "kernel cache: $(du -sb /tmp/warpcache | cut -f1) bytes, $SIZE compressed (limit $WARPCACHE_MAX_BYTES)"
-[ "$SIZE" -le "$WARPCACHE_MAX_BYTES" ] && cp /tmp/warpcache.tar.xz "$OUT/"
+if [ -d /tmp/warpcache ]; then
+  tar -C /tmp/warpcache --exclude='*.cu' --exclude='*.cpp' -cf - . | xz -T0 -6 > /tmp/warpcache.tar.xz
+  SIZE=$(stat -c %s /tmp/warpcache.tar.xz)
+  echo "kernel cache: $(du -sb /tmp/warpcache | cut -f1) bytes, $SIZE compressed (limit $WARPCACHE_MAX_BYTES)"
+  [ "$SIZE" -le "$WARPCACHE_MAX_BYTES" ] && cp /tmp/warpcache.tar.xz "$OUT/"
+fi
 exit "$RC"
