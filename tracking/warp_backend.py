@@ -361,7 +361,7 @@ class _Engine:
             t_end = time.perf_counter()
         phases = {"uploads": t_uploads - t0, "reset": t_loop - t_reset, "loop": t_downloads - t_loop,
                   "downloads": t_end - t_downloads}
-        return _Launched(slot, warmup, t_end - t0 - warmup, phases)
+        return _Launched(slot, warmup, phases)
 
     def wait(self, launched: "_Launched") -> tuple[int, float, float]:
         """Block until a launched batch's outputs are on the host: (its fatal overflow bits,
@@ -421,10 +421,14 @@ class _Launched:
     """Its host slot (inputs read, outputs written)."""
     warmup_seconds: float
     """Host seconds compiling and capturing (the engine's first batch only)."""
-    host_seconds: float
-    """Host seconds enqueuing it (on warp's CPU device: running it)."""
     phases: dict[str, float]
-    """``host_seconds`` by phase: uploads, reset, loop (simulation and reductions), downloads."""
+    """Host seconds enqueuing it by phase: uploads, reset, loop (simulation and reductions),
+    downloads."""
+
+    @property
+    def host_seconds(self) -> float:
+        """Host seconds enqueuing it (on warp's CPU device: running it)."""
+        return sum(self.phases.values())
 
 
 def _fill_rows(out: np.ndarray, values: np.ndarray) -> None:

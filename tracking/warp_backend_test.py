@@ -259,7 +259,7 @@ def test_slots_hold_while_the_device_lags(runs, monkeypatch):
     def late_launch(engine, nstep):
         slot, engine._next = engine._next, 1 - engine._next
         pending[slot] = nstep
-        return wb._Launched(slot, 0.0, 0.0, {})
+        return wb._Launched(slot, 0.0, {})
 
     def late_wait(engine, launched):
         after, engine._next = engine._next, launched.slot
