@@ -138,9 +138,11 @@ class WarpOptions:
 
 
 # ---- model: one tree, many identities -------------------------------------------------------
-_UNBATCHED_UNUSED = frozenset({"dof_length"})
+_UNBATCHED_UNUSED = frozenset({"dof_length", "bvh_aabb"})
 """Unbatched MJWarp Model fields that may differ between identities because they are unused
-here: dof_length weights velocities only for sleeping (mujoco_warp set_const docstring)."""
+here: dof_length weights velocities only for sleeping (mujoco_warp set_const docstring);
+bvh_aabb, the static bounding boxes of each body's geoms (MJWarp >= 4.2), is read only by the
+SDF and mesh collisions (mujoco_warp collision_sdf.py), and the humanoid's geoms are primitives."""
 
 
 def _model_fields():
