@@ -25,7 +25,7 @@ export PYTHONPATH=/tmp/site:$REPO HUMOS_SIM_CACHE_DIR=/tmp/bodies WARP_CACHE_PAT
 python3 -c "import warp as wp, mujoco, mujoco_warp; wp.init(); print('cuda devices', wp.get_cuda_device_count(), mujoco.__version__, mujoco_warp.__version__)"
 T0=$(date +%s)
 # shellcheck disable=SC2086  # TEST_PATHS: a space-separated list
-timeout "${TEST_S:-200}" python3 -m pytest ${TEST_PATHS:-humos_sim/physics tracking/warp_backend_test.py} -q -rs -p no:cacheprovider -m gpu 2>&1 | tee "$OUT/tests.log"
+timeout "${TEST_S:-200}" python3 -m pytest ${TEST_PATHS:-humos_sim/physics tracking/warp/backend_test.py} -q -rs -p no:cacheprovider -m gpu 2>&1 | tee "$OUT/tests.log"
 LEFT=$(( ${BENCH_UNTIL_S:-500} - ($(date +%s) - T0) ))
 timeout "$LEFT" python3 benchmarks/tracking_gpu.py "$@" 2>&1 | grep -v Warning | tee "$OUT/tracking_gpu.log"
 RC=$?

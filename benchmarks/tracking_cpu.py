@@ -40,7 +40,7 @@ def bare_rollout(prepared, batches, nthread: int) -> float:
     import mujoco  # noqa: PLC0415
     from mujoco import rollout  # noqa: PLC0415
 
-    from tracking.rollout import _pad  # noqa: PLC0415
+    from tracking.mujoco_backend import _pad  # noqa: PLC0415
 
     jobs = [p.job for p in prepared]
     threads = nthread if nthread > 1 else 0
@@ -67,7 +67,7 @@ def main() -> None:
     args = parser.parse_args()
 
     from tracking.controller import TrackConfig  # noqa: PLC0415
-    from tracking.rollout import Tracker  # noqa: PLC0415
+    from tracking.tracker import Tracker  # noqa: PLC0415
 
     config = TrackConfig(assist=args.assist, feedforward=args.feedforward, nthread=args.threads)
     tracker = Tracker(config)

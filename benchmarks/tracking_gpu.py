@@ -24,7 +24,7 @@ In one run, on one warp device (issue 9):
 
 Pairs are (motion window, identity): windows of DeepMimic's looping walk/run clips, each
 starting at another frame, so pairs differ; ``--unique`` distinct pairs are prepared on the host
-(reference, controls, initial state: ``tracking.rollout.Tracker.prepare_many``, on one process per
+(reference, controls, initial state: ``tracking.tracker.Tracker.prepare_many``, on one process per
 core in the pairs section) and repeated to the requested counts. Host preparation is reported per
 pair, apart from the device path: on one core and on all of them.
 
@@ -91,18 +91,20 @@ def repeat(prepared: list, count: int) -> list:
 def bare_step_rate(jobs: list, nstep: int, graph_steps: int, device: str, controls: bool = False) -> float:
     """World-steps/s of ``mujoco_warp.step`` alone on the batched model of ``jobs``: with the
     first step's controls held (``controls`` False), or with each step's controls of the jobs
-    (uploaded once; ``warp_kernels.pre_step`` without reductions copies a step's row to
+    (uploaded once; ``tracking.warp.kernels.pre_step`` without reductions copies a step's row to
     ``ctrl``, ``advance`` counts steps), so that the humanoids move as in the tracking loop."""
     import mujoco_warp as mjw  # noqa: PLC0415
     import warp as wp  # noqa: PLC0415
 
-    from tracking import warp_backend as wb  # noqa: PLC0415
+    from tracking.warp import WarpOptions, kernels  # noqa: PLC0415
+    from tracking.warp.engine import fill_rows, ncontrol_layout  # noqa: PLC0415
+    from tracking.warp.model import identity_fields  # noqa: PLC0415
 
     models = list({id(j.model): j.model for j in jobs}.values())
     index = {id(m): k for k, m in enumerate(models)}
-    fields = wb._identity_fields(models) if len(models) > 1 else []
+    fields = identity_fields(models) if len(models) > 1 else []
     nworld = len(jobs)
-    opts = wb.WarpOptions()
+    opts = WarpOptions()
     with wp.ScopedDevice(device):
         m = mjw.put_model(models[0], batch_sizes={f: nworld for f in fields})
         m.opt.warn_overflow = 0
@@ -122,23 +124,23 @@ def bare_step_rate(jobs: list, nstep: int, graph_steps: int, device: str, contro
         replays = max(1, nstep // graph_steps)
         step_fn = functools.partial(mjw.step, m, d)  # held controls
         if controls:
-            nu, has_mocap = wb._ncontrol_layout(models[0], jobs[0].control.shape[1])
+            nu, has_mocap = ncontrol_layout(models[0], jobs[0].control.shape[1])
             rows = replays * graph_steps
             table = np.empty((nworld, rows, jobs[0].control.shape[1]), dtype=np.float32)
             for w, j in enumerate(jobs):
-                wb._fill_rows(table[w], j.control)
+                fill_rows(table[w], j.control)
             control, counter = wp.array(table, dtype=float), wp.zeros(1, dtype=int)
             nsteps, unused = wp.full(nworld, rows, dtype=int), wp.zeros((1, 1, 1), dtype=float)
             empty2, acc = wp.zeros((1, 1), dtype=int), wp.zeros((1, 1), dtype=wp.float64)
             empty3 = wp.zeros((1, 1, 1), dtype=wp.float64)
 
             def moving_step() -> None:
-                wp.launch(wb.kernels.pre_step, dim=nworld,
+                wp.launch(kernels.pre_step, dim=nworld,
                           inputs=[m.actuator_gainprm, m.actuator_biasprm, m.actuator_forcerange, d.qpos, d.qvel,
                                   counter, nsteps, control, unused, nu, has_mocap, 0, 0, 0, empty2, empty2],
                           outputs=[d.ctrl, d.qfrc_applied, d.mocap_pos, d.mocap_quat, acc, empty3, unused, unused])
                 mjw.step(m, d)
-                wp.launch(wb.kernels.advance, dim=1, inputs=[], outputs=[counter])
+                wp.launch(kernels.advance, dim=1, inputs=[], outputs=[counter])
 
             step_fn = moving_step
         step_fn()  # compile, load
@@ -170,34 +172,34 @@ def tracking_rate(prepared: list, config, options, device: str, batches: int) ->
     first (cold) call and of a second call on the same backend (warm: its engine and host buffers
     reused); then the pipelined rate, a warm call of ``batches`` batches of as many worlds, where
     each batch is evaluated while the device runs the next (only the last one's is not hidden)."""
-    from tracking import warp_backend as wb  # noqa: PLC0415
+    from tracking.warp import WarpBackend  # noqa: PLC0415
 
     def timed(backend, items) -> float:
         start = time.perf_counter()
-        wb.track_prepared(items, config, backend)
+        backend.track(items, config)
         return time.perf_counter() - start
 
-    backend = wb.WarpBackend(options, max_speed=config.max_speed)
+    backend = WarpBackend(options, max_speed=config.max_speed)
     steps = sum(p.reference.nstep for p in prepared)
     walls = [timed(backend, prepared) for _ in range(2)]
     cold = [r for r in backend.reports if r.build_seconds > 0]
     warm = backend.reports[len(cold):]
-    backend.release()
+    backend.close()
     rates = {"loop": steps / sum(r.seconds for r in warm), "cold": steps / walls[0], "warm": steps / walls[1],
              "cold_parts": breakdown(cold, walls[0]), "warm_parts": breakdown(warm, walls[1])}
     if batches > 1:
-        backend = wb.WarpBackend(dataclasses.replace(options, max_worlds=len(prepared)), max_speed=config.max_speed)
+        backend = WarpBackend(dataclasses.replace(options, max_worlds=len(prepared)), max_speed=config.max_speed)
         items = prepared * batches
         timed(backend, items)  # builds the engine of this job count
         del backend.reports[:]
         wall = timed(backend, items)
-        backend.release()
+        backend.close()
         rates.update(pipelined=batches * steps / wall, pipelined_parts=breakdown(backend.reports, wall))
     return rates
 
 
 def breakdown(reports: list, wall: float) -> str:
-    """Where the wall time of one ``track_prepared`` call went (s), from its batch reports: the
+    """Where the wall time of one ``WarpBackend.track`` call went (s), from its batch reports: the
     device's seconds (which overlap the host's), then the main thread's parts, which add up to
     the wall time with the rest (mostly waiting for the worker's last evaluations)."""
     device = sum(r.seconds + r.copy_seconds for r in reports)
@@ -270,12 +272,13 @@ def main() -> int:
     import mujoco_warp  # noqa: PLC0415
     import warp as wp  # noqa: PLC0415
 
-    from tracking import warp_backend as wb  # noqa: PLC0415
     from tracking.controller import TrackConfig  # noqa: PLC0415
-    from tracking.rollout import Tracker  # noqa: PLC0415
+    from tracking.tracker import Tracker  # noqa: PLC0415
+    from tracking.warp import WarpBackend, WarpOptions  # noqa: PLC0415
+    from tracking.warp.memory import data_bytes_per_world, io_bytes_per_world, plan_worlds  # noqa: PLC0415
 
     config = TrackConfig(assist=args.assist)
-    options = wb.WarpOptions(device=args.device, graph_steps=args.graph_steps)
+    options = WarpOptions(device=args.device, graph_steps=args.graph_steps)
     device = options.resolved_device()
     dev = wp.get_device(device)
     identities = [s for s in args.identities.split(",") if s]
@@ -294,14 +297,14 @@ def main() -> int:
     rate_prepared, prep_rate = prepare(tracker, args.steps * dt, min(args.unique, max(worlds)), identities)
     _line("host preparation", f"{prep_rate * 1e3:.0f} ms per {args.steps * dt:g} s pair (reference, controls)")
     model = rate_prepared[0].model
-    per_data = wb.data_bytes_per_world(model, options, device)
+    per_data = data_bytes_per_world(model, options, device)
     ncontrol = rate_prepared[0].job.control.shape[1]
     nstep_pair = int(round(args.duration / dt))
     frames_pair = int(round(args.duration * rate_prepared[0].reference.fps)) + 1
-    # window slots: the frame steps and the run's ends (tracking.reduced.FramePlan.edges)
-    io_pair, host_pair = wb._bytes_per_world(nstep_pair, frames_pair, frames_pair + 2, frames_pair, ncontrol, model.nq,
-                                             model.nv, model.nsensordata, False, "reduced")
-    cap = wb.plan_worlds(per_data + io_pair, 10**9, options, device, host_pair)
+    # window slots: the frame steps and the run's ends (tracking.warp.reduction.FramePlan.edges)
+    io_pair, host_pair = io_bytes_per_world(nstep_pair, frames_pair, frames_pair + 2, frames_pair, ncontrol, model.nq,
+                                            model.nv, model.nsensordata, False, "reduced")
+    cap = plan_worlds(per_data + io_pair, 10**9, options, device, host_pair)
     _line("memory per world", f"{per_data / 2**20:.2f} MiB MJWarp data+model, +{io_pair / 2**20:.2f} MiB "
                               f"inputs/outputs of a {args.duration:g} s pair, {host_pair / 2**20:.2f} MiB of "
                               f"host buffers -> {cap} worlds per batch")
@@ -317,7 +320,7 @@ def main() -> int:
                                            f"{state['cpu1']:.0f} on one")
 
     def rates_section() -> None:
-        wb.track_prepared(repeat(rate_prepared, 2), config, wb.WarpBackend(options))  # compile outside timing
+        WarpBackend(options).track(repeat(rate_prepared, 2), config)  # compile outside timing
         for nworld in worlds:
             items = repeat(rate_prepared, nworld)
             bare = bare_step_rate([p.job for p in items], args.steps, args.graph_steps, device)
@@ -361,9 +364,9 @@ def main() -> int:
         for fraction in fractions:
             count = max(1, int(round(fraction * args.pairs)))
             items = repeat(pair_prepared, count)
-            backend = wb.WarpBackend(options, max_speed=config.max_speed)
+            backend = WarpBackend(options, max_speed=config.max_speed)
             start = time.perf_counter()
-            results = wb.track_prepared(items, config, backend)
+            results = backend.track(items, config)
             wall = time.perf_counter() - start
             loop = sum(r.seconds for r in backend.reports)
             ok = sum(r.success for r in results)
@@ -373,7 +376,7 @@ def main() -> int:
                   f"<= {backend.reports[0].nworld} worlds), {count / wall:.1f} pairs/s, "
                   f"{count * nstep_pair / wall:.0f} steps/s, {ok}/{count} succeeded{growth}")
             _line("", f"seconds: {breakdown(backend.reports, wall)}")
-            backend.release()
+            backend.close()
             previous = (count, wall)
 
     sections = {"cpu": cpu_section, "rates": rates_section, "groups": groups_section, "pairs": pairs_section}

@@ -1,7 +1,7 @@
 """Host side of the GPU tracking path, per world, on any machine (no GPU needed).
 
-The full path of ``tracking.warp_backend.track_prepared`` is the device loop plus host work
-per world: filling the batch's inputs (``_batch_inputs``: controls, sum and frame slots,
+The full path of ``tracking.warp.WarpBackend.track`` is the device loop plus host work
+per world: filling the batch's inputs (``tracking.warp.inputs.batch_inputs``: controls, sum and frame slots,
 reference frames) and turning the device-reduced outcome into ``TrackResult``s
 (``evaluate_reduced_batch``). This times both for ``--worlds`` repeated pairs of ``--duration``
 s: the inputs into a real engine's host buffers (warp's CPU device), the evaluation on the
@@ -42,10 +42,13 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="preparation processes")
     args = parser.parse_args()
 
-    from tracking import reduced as rd  # noqa: PLC0415
-    from tracking import warp_backend as wb  # noqa: PLC0415
     from tracking.controller import TrackConfig  # noqa: PLC0415
-    from tracking.rollout import Tracker  # noqa: PLC0415
+    from tracking.tracker import Tracker  # noqa: PLC0415
+    from tracking.warp import WarpBackend, WarpOptions  # noqa: PLC0415
+    from tracking.warp import reduction as rd  # noqa: PLC0415
+    from tracking.warp.engine import Engine  # noqa: PLC0415
+    from tracking.warp.inputs import batch_inputs  # noqa: PLC0415
+    from tracking.warp.model import identity_fields  # noqa: PLC0415
 
     config = TrackConfig(assist=args.assist)
     tracker = Tracker(config, backend="mujoco")
@@ -59,16 +62,16 @@ def main() -> int:
     models = list({id(j.model): j.model for j in jobs}.values())
     nframe = max(len(p.unique_steps) for p in plans)
     nslot, nwindow = max(len(p.edges) for p in plans), max(len(p.frame_steps) for p in plans)
-    engine = wb._Engine(jobs[0].model, wb._identity_fields(models), args.worlds, jobs[0].nstep, nframe, nslot,
-                        nwindow, jobs[0].control.shape[1], 0, "reduced", "cpu", wb.WarpOptions(device="cpu"),
-                        plans[0].layout, config.max_speed)
+    engine = Engine(jobs[0].model, identity_fields(models), args.worlds, jobs[0].nstep, nframe, nslot,
+                    nwindow, jobs[0].control.shape[1], 0, "reduced", "cpu", WarpOptions(device="cpu"),
+                    plans[0].layout, config.max_speed)
     inputs_s = np.inf
     for _ in range(args.repeats):
         start = time.perf_counter()
-        wb._batch_inputs(jobs, plans, list(range(args.worlds)), engine)
+        batch_inputs(jobs, plans, list(range(args.worlds)), engine)
         inputs_s = min(inputs_s, (time.perf_counter() - start) / args.worlds)
 
-    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
+    backend = WarpBackend(WarpOptions(device="cpu"), max_speed=config.max_speed)
     (_, small), = backend.iter_reduced(jobs[:2], plans[:2])
     tiles = -(-args.worlds // 2)
     reduced = rd.Reduced(**{f.name: getattr(small, f.name) if f.name == "max_speed"

@@ -60,7 +60,7 @@ def run(args) -> int:
     from humos_sim.errors import InputError  # noqa: PLC0415
     from tracking.controller import TrackConfig  # noqa: PLC0415
     from tracking.reference import repeat_cycles  # noqa: PLC0415
-    from tracking.rollout import Tracker  # noqa: PLC0415
+    from tracking.tracker import Tracker  # noqa: PLC0415
 
     if args.cycles < 1:
         raise InputError(f"option '--cycles': expected an integer >= 1, got {args.cycles}")

@@ -1,6 +1,6 @@
-"""Warp kernels of the MuJoCo Warp tracking loop (``tracking.warp_backend``), one world per thread.
+"""Warp kernels of the MuJoCo Warp tracking loop (``tracking.warp.engine``), one world per thread.
 
-Per physics step the backend launches ``pre_step`` (that step's controls and applied forces,
+Per physics step the engine launches ``pre_step`` (that step's controls and applied forces,
 running sums and moments at frame-window edges, the state at reference frames, hinge-torque
 scalars), ``mujoco_warp.step``, ``post_step`` (floor wrench and residual from the sensors, joint
 positions at reference frames, divergence, first non-foot floor contact) and ``advance`` (the
@@ -12,9 +12,15 @@ Arguments are grouped as in mujoco_warp: model, data in, inputs, data out, outpu
 Per-step and per-frame arrays are world-major ([world, step or frame, ...]): each world's rows
 are contiguous on the host, which fills and reads them with one copy per world (step-major host
 views are strided, ~5x slower to fill), and a thread's reads of its own row stay within a few
-cache sectors. Tested through ``tracking/warp_backend_test.py`` (CPU device; CUDA with the
+cache sectors. Tested through ``tracking/warp/backend_test.py`` (CPU device; CUDA with the
 ``gpu`` marker).
 """
+
+# Warp's kernel language is not Python's type system (array types are calls, wp.tid() returns
+# as many indices as the launch has dimensions, vector operators are overloaded at compile time):
+# a type checker reads these kernels wrongly, so its checks that misread them are off here.
+# pyright: reportInvalidTypeForm=false, reportArgumentType=false, reportAssignmentType=false
+# pyright: reportGeneralTypeIssues=false, reportOperatorIssue=false, reportCallIssue=false
 
 import warp as wp
 from mujoco_warp._src.types import vec10

@@ -1,5 +1,5 @@
 """FramePlan's slots against the definitions of tracking.metrics (no device needed); the
-Reduced outcomes and their evaluation are tested against the full path in warp_backend_test."""
+Reduced outcomes and their evaluation are tested against the full path in backend_test."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tracking import metrics as tm
-from tracking.reduced import FramePlan
+from tracking.warp.reduction import FramePlan
 
 NQ = 3  # any width: the plan only carries the reference configuration
 

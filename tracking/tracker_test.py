@@ -1,16 +1,19 @@
-"""Acceptance of CPU PD tracking (issue 6): assisted walk, unassisted standing, a pathological
+"""Acceptance of CPU PD tracking: assisted walk, unassisted standing, a pathological
 item failing cleanly inside a batch, divergence reporting, determinism."""
 
 import dataclasses
 
 import numpy as np
 import pytest
+import torch
 
 from humos_sim.data import Motion, load_motion
 from humos_sim.errors import InputError
+from tracking.backend import resolve_backend
 from tracking.controller import TrackConfig
-from tracking.rollout import PREPARE_ITEMS_PER_WORKER, Tracker, plan_calls, preparation_workers, resolve_backend
+from tracking.planning import plan_calls
 from tracking.reference import hold_pose
+from tracking.tracker import PREPARE_ITEMS_PER_WORKER, Tracker, preparation_workers
 
 IDENTITY = "adult-male"
 
@@ -136,8 +139,6 @@ def test_plan_calls_and_backend():
         lengths = [sizes[i][1] for i in call]
         assert len(call) <= 2 and max(lengths) <= 1.25 * min(lengths)
         assert len({sizes[i][0] for i in call}) == 1
-    import torch
-
     assert resolve_backend("auto") == ("warp" if torch.cuda.is_available() else "mujoco")
     with pytest.raises(InputError, match="backend"):
         resolve_backend("gpu")

@@ -1,4 +1,4 @@
-"""MuJoCo Warp tracking backend (issue 9): parity with the CPU backend on warp's CPU device.
+"""MuJoCo Warp tracking backend: parity with the CPU backend on warp's CPU device.
 
 Kept tiny for CI (one model tree, 3 worlds, 0.2 s of simulation): the first run compiles
 MJWarp's step kernels (~1 min on 2 cores, cached in $WARP_CACHE_PATH). Tolerances are float32
@@ -9,21 +9,27 @@ import dataclasses
 
 import numpy as np
 import pytest
+import warp as wp
 
+import tracking.warp as tw
+from humos_sim.data import load_motion
 from humos_sim.errors import InputError
-from tracking import reduced as rd
-from tracking import warp_backend as wb
 from tracking.controller import TrackConfig, build_model
 from tracking.metrics import evaluate
-from tracking.rollout import MujocoBackend, _prepare
+from tracking.mujoco_backend import MujocoBackend
+from tracking.tracker import _prepare, track
+from tracking.warp import backend as wb
+from tracking.warp import engine as warp_engine
+from tracking.warp import inputs as warp_inputs
+from tracking.warp import memory as warp_memory
+from tracking.warp import model as warp_model
+from tracking.warp import reduction as rd
 
 DURATION = 0.2  # s of simulation in the CPU-device tests (100 steps)
 MPJPE_TOL_MM = 0.05  # |warp - mujoco| per clip after 0.2 s (measured ~1e-5 mm)
 
 
 def _clip(seconds: float, name: str = "walk"):
-    from humos_sim.data import load_motion
-
     motion = load_motion(f"deepmimic:{name}")
     n = int(round(seconds * motion.fps)) + 1
     return motion.replace(root_translation=motion.root_translation[:n], rotations=motion.rotations[:n],
@@ -57,7 +63,7 @@ def runs(adult_male_body):
                 _prepare(_jump(clip), *built[0], config)]
     jobs = [p.job for p in prepared]
     cpu = MujocoBackend(1).run(jobs)
-    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
+    backend = tw.WarpBackend(tw.WarpOptions(device="cpu"), max_speed=config.max_speed)
     full = backend.run(jobs)
     plans = [rd.frame_plan(p) for p in prepared]
     reduced = backend.run_reduced(jobs, plans)
@@ -66,21 +72,19 @@ def runs(adult_male_body):
 
 
 def test_select_backend():
-    assert wb.select_backend("mujoco") == "mujoco"
-    assert wb.select_backend("warp") == "warp"
-    import warp as wp
-
-    assert wb.select_backend("auto") == ("warp" if wp.get_cuda_device_count() > 0 else "mujoco")
+    assert tw.select_backend("mujoco") == "mujoco"
+    assert tw.select_backend("warp") == "warp"
+    assert tw.select_backend("auto") == ("warp" if wp.get_cuda_device_count() > 0 else "mujoco")
     with pytest.raises(InputError, match="backend"):
-        wb.select_backend("gpu")
+        tw.select_backend("gpu")
 
 
 def test_identities_batched_in_one_model(runs):
     models = [p.model for p in runs["prepared"][:2]]
-    fields = wb._identity_fields(models)
+    fields = warp_model.identity_fields(models)
     for name in ("body_mass", "body_inertia", "body_pos", "geom_size", "actuator_gainprm"):
         assert name in fields
-    assert wb._tree_key(models[0]) == wb._tree_key(models[1])  # one batch, one MJWarp model
+    assert warp_model.tree_key(models[0]) == warp_model.tree_key(models[1])  # one batch, one MJWarp model
     assert [r.njobs for r in runs["backend"].reports] == [3, 3]  # full run, reduced run: one batch each
 
 
@@ -139,7 +143,7 @@ def test_batch_evaluation_equals_one_by_one(runs):
     """evaluate_reduced_batch over the three outcomes of one batch (two identities, one failing
     item) gives each item's own evaluate_reduced, and iter_reduced yields them as one group."""
     config, prepared = runs["config"], runs["prepared"]
-    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
+    backend = tw.WarpBackend(tw.WarpOptions(device="cpu"), max_speed=config.max_speed)
     groups = list(backend.iter_reduced(runs["jobs"], runs["plans"]))
     assert len(groups) == 1 and groups[0][0] == [0, 1, 2] and len(groups[0][1]) == 3
     together = rd.evaluate_reduced_batch(prepared, groups[0][1], config)
@@ -157,7 +161,7 @@ def test_iter_reduced_yields_pieces(runs, monkeypatch):
     """A batch is yielded in pieces of at most _YIELD_WORLDS jobs, each equal to its jobs'
     outcomes yielded whole."""
     monkeypatch.setattr(wb, "_YIELD_WORLDS", 2)
-    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=runs["config"].max_speed)
+    backend = tw.WarpBackend(tw.WarpOptions(device="cpu"), max_speed=runs["config"].max_speed)
     pieces = list(backend.iter_reduced(runs["jobs"], runs["plans"]))
     assert [idx for idx, _ in pieces] == [[0, 1], [2]] and len(backend.reports) == 1
     for idx, reduced in pieces:
@@ -171,11 +175,9 @@ def test_soft_vertical_assist_matches_the_cpu_backend(adult_male_body):
     """TrackConfig.assist_vertical_timeconst lives in the model's actuator gains, which MJWarp
     takes as they are: 0.2 s of the walk with a soft vertical axis gives the CPU backend's
     figures (warp's CPU device; measured over the whole 1.27 s walk: within 1e-5 mm / 1e-4 % BW)."""
-    from tracking.rollout import track
-
     config = TrackConfig(assist=True, assist_vertical_timeconst=0.2)
     items = [(_clip(DURATION), "adult-male")]
-    warp, = wb.track(items, config, options=wb.WarpOptions(device="cpu"))
+    warp, = tw.track(items, config, options=tw.WarpOptions(device="cpu"))
     cpu, = track(items, config, backend="mujoco")
     assert warp.config["assist_vertical_timeconst"] == 0.2 and warp.metrics.success
     assert abs(warp.metrics.mpjpe_mm - cpu.metrics.mpjpe_mm) < MPJPE_TOL_MM
@@ -185,7 +187,7 @@ def test_soft_vertical_assist_matches_the_cpu_backend(adult_male_body):
 
 def test_batch_split_gives_same_results(runs):
     config, jobs, plans = runs["config"], runs["jobs"][:2], runs["plans"][:2]
-    backend = wb.WarpBackend(wb.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
+    backend = tw.WarpBackend(tw.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
     split = backend.run_reduced(jobs, plans)
     assert [r.nworld for r in backend.reports] == [1, 1]
     assert backend.reports[0].build_seconds > 0 and backend.reports[1].build_seconds == 0  # one engine
@@ -196,7 +198,7 @@ def test_batch_split_gives_same_results(runs):
     for a, b in zip(split, runs["reduced"][:2]):
         assert np.allclose(a.frame_qpos, b.frame_qpos, atol=1e-6)
         assert np.allclose(a.window_means, b.window_means, rtol=1e-4, atol=1e-2)  # float32, batch-size order
-    assert wb.data_bytes_per_world(jobs[0].model, backend.options, "cpu") > 0
+    assert warp_memory.data_bytes_per_world(jobs[0].model, backend.options, "cpu") > 0
 
 
 def test_pipelined_batches_reuse_slots_and_rerun_overflows(runs):
@@ -207,9 +209,9 @@ def test_pipelined_batches_reuse_slots_and_rerun_overflows(runs):
     config = runs["config"]
     order = [2, 0, 1]
     jobs, plans = [runs["jobs"][i] for i in order], [runs["plans"][i] for i in order]
-    small = wb.WarpOptions(device="cpu", max_worlds=1, nconmax=4, njmax=16)
+    small = tw.WarpOptions(device="cpu", max_worlds=1, nconmax=4, njmax=16)
     for options in (dataclasses.replace(small, nconmax=64, njmax=256), small):
-        backend = wb.WarpBackend(options, max_speed=config.max_speed)
+        backend = tw.WarpBackend(options, max_speed=config.max_speed)
         out = backend.run_reduced(jobs, plans)
         assert sorted(r.njobs for r in backend.reports) == [1, 1, 1]
         for k, (a, i) in enumerate(zip(out, order)):
@@ -227,7 +229,7 @@ def test_batch_is_launched_before_the_previous_one_is_read(runs, monkeypatch):
     and a slot is refilled only after the batch that used it was waited for."""
     config, jobs, plans = runs["config"], runs["jobs"], runs["plans"]
     log = []
-    launch, wait = wb._Engine.launch, wb._Engine.wait
+    launch, wait = warp_engine.Engine.launch, warp_engine.Engine.wait
 
     def logged_launch(engine, nstep):
         launched = launch(engine, nstep)
@@ -238,9 +240,9 @@ def test_batch_is_launched_before_the_previous_one_is_read(runs, monkeypatch):
         log.append(("wait", launched.slot))
         return wait(engine, launched)
 
-    monkeypatch.setattr(wb._Engine, "launch", logged_launch)
-    monkeypatch.setattr(wb._Engine, "wait", logged_wait)
-    backend = wb.WarpBackend(wb.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
+    monkeypatch.setattr(warp_engine.Engine, "launch", logged_launch)
+    monkeypatch.setattr(warp_engine.Engine, "wait", logged_wait)
+    backend = tw.WarpBackend(tw.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
     for idx, _ in backend.iter_reduced(jobs, plans):
         log.append(("read", idx[0]))
     assert log == [("launch", 0), ("launch", 1), ("wait", 0), ("read", 0), ("launch", 0), ("wait", 1),
@@ -253,13 +255,13 @@ def test_slots_hold_while_the_device_lags(runs, monkeypatch):
     inputs and writes outputs through the same slots unharmed: the host never refills a slot
     that a batch in flight still reads, nor reads one that a batch in flight writes."""
     config, jobs, plans = runs["config"], runs["jobs"], runs["plans"]
-    launch, wait = wb._Engine.launch, wb._Engine.wait
+    launch, wait = warp_engine.Engine.launch, warp_engine.Engine.wait
     pending = {}
 
     def late_launch(engine, nstep):
         slot, engine._next = engine._next, 1 - engine._next
         pending[slot] = nstep
-        return wb._Launched(slot, 0.0, {})
+        return warp_engine.Launched(slot, 0.0, {})
 
     def late_wait(engine, launched):
         after, engine._next = engine._next, launched.slot
@@ -267,9 +269,9 @@ def test_slots_hold_while_the_device_lags(runs, monkeypatch):
         engine._next = after
         return wait(engine, ran)
 
-    monkeypatch.setattr(wb._Engine, "launch", late_launch)
-    monkeypatch.setattr(wb._Engine, "wait", late_wait)
-    backend = wb.WarpBackend(wb.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
+    monkeypatch.setattr(warp_engine.Engine, "launch", late_launch)
+    monkeypatch.setattr(warp_engine.Engine, "wait", late_wait)
+    backend = tw.WarpBackend(tw.WarpOptions(device="cpu", max_worlds=1), max_speed=config.max_speed)
     for a, b in zip(backend.run_reduced(jobs, plans), runs["reduced"]):
         assert np.allclose(a.frame_qpos, b.frame_qpos, atol=1e-4)
         assert np.allclose(a.step_scalars, b.step_scalars, rtol=1e-3, atol=1e-3)
@@ -280,7 +282,7 @@ def test_engine_reused_across_calls(runs):
     """A second call with the same jobs reuses the engine (device arrays, host buffers) and
     gives the same outcome; jobs of another shape get a new engine."""
     config, jobs, plans = runs["config"], runs["jobs"][:2], runs["plans"][:2]
-    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
+    backend = tw.WarpBackend(tw.WarpOptions(device="cpu"), max_speed=config.max_speed)
     first = backend.run_reduced(jobs, plans)
     again = backend.run_reduced(jobs, plans)
     other = backend.run_reduced(jobs[:1], plans[:1])
@@ -290,26 +292,26 @@ def test_engine_reused_across_calls(runs):
         assert np.array_equal(a.step_scalars, b.step_scalars)
         assert np.array_equal(a.first_touch_step, b.first_touch_step)
     assert np.allclose(other[0].frame_qpos, first[0].frame_qpos, atol=1e-6)  # float32, batch-size order
-    backend.release()
+    backend.close()
     assert backend._engine_cache is None
 
 
 def test_threaded_control_fill_gives_same_outcome(runs, monkeypatch):
     """Controls filled on several host threads (forced here; large batches only by default)
     simulate exactly as the serial fill of the fixture's run."""
-    monkeypatch.setattr(wb, "_FILL_VALUES_PER_THREAD", 1)
-    monkeypatch.setattr(wb, "_FILL_THREADS", 3)
+    monkeypatch.setattr(warp_inputs, "_FILL_VALUES_PER_THREAD", 1)
+    monkeypatch.setattr(warp_inputs, "_FILL_THREADS", 3)
     config = runs["config"]
-    backend = wb.WarpBackend(wb.WarpOptions(device="cpu"), max_speed=config.max_speed)
+    backend = tw.WarpBackend(tw.WarpOptions(device="cpu"), max_speed=config.max_speed)
     for a, b in zip(backend.run_reduced(runs["jobs"], runs["plans"]), runs["reduced"]):
         assert np.array_equal(a.frame_qpos, b.frame_qpos) and np.array_equal(a.step_scalars, b.step_scalars)
 
 
 def test_options_validate():
     with pytest.raises(InputError, match="max_worlds"):
-        wb.WarpOptions(max_worlds=0).validate()
+        tw.WarpOptions(max_worlds=0).validate()
     with pytest.raises(InputError, match="njmax"):
-        wb.WarpOptions(njmax=0).validate()
+        tw.WarpOptions(njmax=0).validate()
 
 
 @pytest.mark.gpu
@@ -323,11 +325,11 @@ def test_gpu_parity(adult_male_body, assist):
     jobs = [p.job for p in prepared]
     cpu = MujocoBackend().run(jobs)
     plans = [rd.frame_plan(p) for p in prepared]
-    backend = wb.WarpBackend(wb.WarpOptions(device="cuda:0"), max_speed=config.max_speed)
+    backend = tw.WarpBackend(tw.WarpOptions(device="cuda:0"), max_speed=config.max_speed)
     reduced = backend.run_reduced(jobs, plans)
     # one world per batch: two batches pipelined through both pinned slots, the second
     # launched before the first is read
-    split = wb.WarpBackend(wb.WarpOptions(device="cuda:0", max_worlds=1), max_speed=config.max_speed)
+    split = tw.WarpBackend(tw.WarpOptions(device="cuda:0", max_worlds=1), max_speed=config.max_speed)
     for p, c, r, s in zip(prepared, cpu, reduced, split.run_reduced(jobs, plans)):
         ec = evaluate(p, c, config).metrics
         eg = rd.evaluate_reduced(p, r, config).metrics

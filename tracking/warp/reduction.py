@@ -6,7 +6,7 @@ state and joint errors at the reference frames, the force and torque means over 
 window, per-step effort and residual scalars, the first divergence and the first non-foot
 floor contact. ``evaluate_reduced_batch`` applies ``tracking.metrics.evaluate``'s definitions
 to them, vectorised over the items of a batch. Nothing here touches the device: the kernels
-that fill a ``Reduced`` are in ``tracking.warp_kernels``, the loop in ``tracking.warp_backend``.
+that fill a ``Reduced`` are in ``tracking.warp.kernels``, the loop in ``tracking.warp.engine``.
 """
 
 from __future__ import annotations
@@ -14,15 +14,17 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from humos_sim.constants import GRAVITY
 from humos_sim.errors import InputError
 from tracking import metrics as tm
-from tracking import warp_kernels as kernels
+from tracking.controller import Layout, TrackConfig
 from tracking.result import TrackResult
-
+from tracking.types import Prepared
+from tracking.warp import kernels
 
 # Items evaluated at once by evaluate_reduced_batch: temporaries of a few MB, which the allocator
 # reuses from chunk to chunk instead of faulting in fresh pages (ours, measured: 2.8 s per GiB of
@@ -41,7 +43,7 @@ class FramePlan:
 
     frame_steps: np.ndarray
     """(F,) step index of each reference frame (``Reference.frame_steps``)."""
-    layout: object
+    layout: Layout
     """``tracking.controller.Layout`` of the job's model (sensor addresses, SMPL body ids)."""
     ref_qpos: np.ndarray
     """(F, nq) reference configuration at each frame's step (its joints are computed on the device)."""
@@ -60,7 +62,7 @@ class FramePlan:
     """(F, 3) sum slots of each frame's (a, c, b)."""
     window_coef: np.ndarray = dataclasses.field(init=False)
     """(F, 4) their ``frame_windows`` coefficients: the device combines the sums and moments at the
-    slots with them (``warp_kernels.window_means``, as ``tracking.metrics.hat_means``)."""
+    slots with them (``kernels.window_means``, as ``tracking.metrics.hat_means``)."""
 
     def __post_init__(self) -> None:
         steps = np.ascontiguousarray(self.frame_steps, dtype=np.int64)
@@ -96,7 +98,7 @@ class Reduced:
     diverged_step: np.ndarray
     """(n,) first step whose resulting state was non-finite or too fast; -1 if none."""
     diverged_code: np.ndarray
-    """(n,) why (``warp_kernels.DIVERGED_*``), where diverged_step >= 0."""
+    """(n,) why (``kernels.DIVERGED_*``), where diverged_step >= 0."""
     first_touch_step: np.ndarray
     """(n,) first step with a floor contact of a body off skeleton.FOOT_SEGMENTS; -1 if none."""
     first_touch_mask: np.ndarray
@@ -112,8 +114,9 @@ class Reduced:
 
     def select(self, rows: slice) -> "Reduced":
         """The outcomes of jobs ``rows`` (views)."""
-        return Reduced(**{f.name: (getattr(self, f.name)[rows] if f.name != "max_speed" else self.max_speed)
-                          for f in dataclasses.fields(self)})
+        arrays: dict[str, Any] = {f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self)
+                                  if f.name != "max_speed"}
+        return Reduced(**arrays, max_speed=self.max_speed)
 
     def divergence_reason(self, k: int) -> str:
         code = int(self.diverged_code[k])
@@ -140,20 +143,20 @@ def _windows(frame_steps: bytes, nstep: int) -> tuple[np.ndarray, ...]:
 
 
 # ---- TrackResult from the outcome ---------------------------------------------------------------
-def frame_plan(prepared) -> FramePlan:
-    """The FramePlan of a ``tracking.rollout.Prepared`` item (windows as ``metrics.evaluate``)."""
+def frame_plan(prepared: Prepared) -> FramePlan:
+    """The FramePlan of a ``Prepared`` item (windows as ``metrics.evaluate``)."""
     ref = prepared.reference
     return FramePlan(frame_steps=np.asarray(ref.frame_steps), layout=prepared.layout,
                      ref_qpos=ref.qpos[ref.frame_steps], nstep=ref.nstep)
 
 
-def evaluate_reduced(prepared, reduced: Reduced, config, backend: str = "warp"):
+def evaluate_reduced(prepared: Prepared, reduced: Reduced, config: TrackConfig, backend: str = "warp") -> TrackResult:
     """The TrackResult of one item from its ``Reduced`` outcome (a batch of one)."""
     return evaluate_reduced_batch([prepared], reduced, config, backend)[0]
 
 
-def evaluate_reduced_batch(prepared: Sequence, reduced: Reduced, config, backend: str = "warp",
-                           config_dict: dict | None = None) -> list:
+def evaluate_reduced_batch(prepared: Sequence[Prepared], reduced: Reduced, config: TrackConfig, backend: str = "warp",
+                           config_dict: dict | None = None) -> list[TrackResult]:
     """TrackResults of n items (equal nstep and frame count) from their ``Reduced`` outcome:
     ``tracking.metrics.evaluate``'s definitions, applied to the sums and samples the device kept
     instead of every step, vectorised over the items (the GPU path evaluates thousands per
@@ -169,7 +172,8 @@ def evaluate_reduced_batch(prepared: Sequence, reduced: Reduced, config, backend
     return out
 
 
-def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, config_dict: dict) -> list:
+def _evaluate_chunk(prepared: Sequence[Prepared], reduced: Reduced, config: TrackConfig, backend: str,
+                    config_dict: dict) -> list[TrackResult]:
     n = len(prepared)
     refs = [p.reference for p in prepared]
     nstep, dt = refs[0].nstep, refs[0].dt
@@ -186,7 +190,7 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
     bad = ((mean_error > config.fall_error_m) & (steps < limit[:, None])).any(axis=1)
     fail: list = [None] * n
     reasons = [""] * n
-    for k in np.flatnonzero(bad | ((touch >= 0) & (touch < limit)) | (div >= 0)):
+    for k in map(int, np.flatnonzero(bad | ((touch >= 0) & (touch < limit)) | (div >= 0))):
         mask = int(reduced.first_touch_mask[k])
         bodies = [name for j, name in enumerate(prepared[k].layout.touch_bodies) if (mask >> j) & 1]
         step, reasons[k] = tm.first_fall(mean_error[k], steps[k], int(touch[k]) if touch[k] >= 0 else None, bodies,
@@ -242,7 +246,8 @@ def _evaluate_chunk(prepared: Sequence, reduced: Reduced, config, backend: str, 
                                        float(relative[k]), int(nframes[k]),
                                        (float(means_per_step[k, 3]), float(p95[k, 0])),
                                        (float(means_per_step[k, 4]), float(p95[k, 1])),
-                                       tuple(float(v) for v in effort[k]), float(support[k]))
+                                       (float(effort[k, 0]), float(effort[k, 1]), float(effort[k, 2])),
+                                       float(support[k]))
         arrays = {
             "frame_times": refs[k].frame_times, "qpos": reduced.frame_qpos[k], "ref_qpos": refs[k].qpos[steps[k]],
             "joint_error_m": joint_error[k], "hinge_error_rad": reduced.hinge_error[k],

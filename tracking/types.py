@@ -1,0 +1,88 @@
+"""The records that cross tracking's modules and both backends.
+
+``Job`` (one open-loop rollout: model, initial state, controls) goes into a backend's ``run``,
+``Trajectory`` (every step's state and sensors) comes out; ``Prepared`` is one (motion,
+identity) item ready to simulate, what ``tracking.tracker.Tracker`` hands a backend's
+``track`` (``jobs_of``: their jobs); ``Cost`` is what a backend reports having simulated
+(``tracking.backend.Backend``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from humos_sim.errors import InputError
+
+if TYPE_CHECKING:
+    from humos_sim.body import Identity
+    from tracking.controller import Layout
+    from tracking.reference import Reference
+
+Progress = Callable[[int], None]
+"""``progress(n)``: called as n more items finish."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Job:
+    """One open-loop rollout: a model, its initial mjSTATE_FULLPHYSICS state and controls."""
+
+    model: mujoco.MjModel
+    state0: np.ndarray
+    """(nstate,) initial state."""
+    control: np.ndarray
+    """(nstep, ncontrol) controls in ``control_spec`` layout."""
+    control_spec: int
+
+    @property
+    def nstep(self) -> int:
+        return int(self.control.shape[0])
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Trajectory:
+    """What a rollout returns: the state after every step and the sensors of every step."""
+
+    state: np.ndarray
+    """(nstep, nstate) mjSTATE_FULLPHYSICS after step t (time (t + 1) dt)."""
+    sensordata: np.ndarray
+    """(nstep, nsensordata) sensors computed during step t (at the state of time t dt)."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Prepared:
+    """One item ready to simulate (or already failed before simulating)."""
+
+    motion_name: str
+    identity: Identity
+    model: mujoco.MjModel
+    layout: Layout
+    reference: Reference
+    job: Job | None
+    """None when the controls were not finite (the item fails without simulating)."""
+
+
+def jobs_of(prepared: Sequence[Prepared]) -> list[Job]:
+    """The jobs of prepared items that all have one (``Backend.track``'s input)."""
+    jobs = [p.job for p in prepared]
+    if any(job is None for job in jobs):
+        raise InputError("prepared: every item needs a job (Tracker.run fails those without one first)")
+    return jobs  # type: ignore[return-value]  # no None left
+
+
+@dataclasses.dataclass(frozen=True)
+class Cost:
+    """What a backend simulated: rollouts (jobs), physics steps (summed over them) and seconds
+    of simulation (CPU: wall seconds of the rollout calls; MuJoCo Warp: device seconds of the
+    batches, ``BatchReport.seconds``)."""
+
+    rollouts: int = 0
+    steps: int = 0
+    seconds: float = 0.0
+
+    def __add__(self, other: Cost) -> Cost:
+        return Cost(self.rollouts + other.rollouts, self.steps + other.steps, self.seconds + other.seconds)
