@@ -23,8 +23,11 @@ from __future__ import annotations
 import copy
 import dataclasses
 
+import mujoco
 import numpy as np
+from scipy.spatial.transform import Rotation
 
+from humos_sim.body import Body
 from humos_sim.errors import InputError
 from humos_sim.skeleton import FOOT_SEGMENTS, JOINT_NAMES
 from mjcf.humanoid import ASSIST_AXES, compile_humanoid, smpl_body_ids
@@ -127,9 +130,7 @@ class Layout:
     """Geom ids of the box geoms on the foot segments (feed-forward support points)."""
 
 
-def _sensor_slice(model, name: str) -> slice:
-    import mujoco  # noqa: PLC0415
-
+def _sensor_slice(model: mujoco.MjModel, name: str) -> slice:
     sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
     if sid < 0:
         raise InputError(f"model has no sensor {name!r}: build it with HumanoidOptions(tracking_sensors=True)")
@@ -137,10 +138,8 @@ def _sensor_slice(model, name: str) -> slice:
     return slice(adr, adr + int(model.sensor_dim[sid]))
 
 
-def model_layout(model, body) -> Layout:
+def model_layout(model: mujoco.MjModel, body: Body) -> Layout:
     """The tracking layout of a humanoid compiled from ``TrackConfig.humanoid_options``."""
-    import mujoco  # noqa: PLC0415
-
     nj = model.nv - 6
     kp = model.actuator_gainprm[:nj, 0].copy()
     kv = -model.actuator_biasprm[:nj, 2].copy()
@@ -166,7 +165,7 @@ def model_layout(model, body) -> Layout:
     )
 
 
-def build_model(body, config: TrackConfig):
+def build_model(body: Body, config: TrackConfig) -> tuple[mujoco.MjModel, Layout]:
     """(MjModel, Layout) of ``body``'s humanoid for this configuration."""
     _, model = compile_humanoid(body, config.humanoid_options())
     return model, model_layout(model, body)
@@ -176,7 +175,8 @@ def build_model(body, config: TrackConfig):
 _CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
 
 
-def _support_points(model, data, layout: Layout, height: float) -> tuple[np.ndarray, np.ndarray]:
+def _support_points(model: mujoco.MjModel, data: mujoco.MjData, layout: Layout,
+                    height: float) -> tuple[np.ndarray, np.ndarray]:
     """World positions (n, 3) and geom index into ``layout.foot_box_geoms`` (n,) of every
     foot-box corner lower than ``height`` (m)."""
     boxes = layout.foot_box_geoms
@@ -198,7 +198,7 @@ def _skew(v: np.ndarray) -> np.ndarray:
 FF_DAMPING = 1e-9  # relative Tikhonov damping of the least-norm ground-reaction solve (our choice)
 
 
-def feedforward_torques(model, layout: Layout, ref: Reference, config: TrackConfig) -> np.ndarray:
+def feedforward_torques(model: mujoco.MjModel, layout: Layout, ref: Reference, config: TrackConfig) -> np.ndarray:
     """Inverse-dynamics hinge torques (F, 63) of the reference at its source frames.
 
     ``mj_inverse`` with constraints off gives the generalised force the reference needs; its six
@@ -211,8 +211,6 @@ def feedforward_torques(model, layout: Layout, ref: Reference, config: TrackConf
     force F and moment M about its body origin. In flight W is dropped. Torques are clipped to
     the actuators' limits.
     """
-    import mujoco  # noqa: PLC0415
-
     free = copy.copy(model)
     free.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
     data = mujoco.MjData(free)
@@ -264,8 +262,6 @@ def feedforward_torques(model, layout: Layout, ref: Reference, config: TrackConf
 # ---- data in: controls and initial state ------------------------------------------------------
 def control_spec(config: TrackConfig) -> int:
     """mjtState bits of one control vector: ctrl, plus the mocap target when assisted."""
-    import mujoco  # noqa: PLC0415
-
     spec = int(mujoco.mjtState.mjSTATE_CTRL)
     if config.assist:
         spec |= int(mujoco.mjtState.mjSTATE_MOCAP_POS) | int(mujoco.mjtState.mjSTATE_MOCAP_QUAT)
@@ -295,15 +291,11 @@ def control_sequence(layout: Layout, ref: Reference, config: TrackConfig,
 
 
 def _quat_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation  # noqa: PLC0415
-
     return Rotation.from_quat(np.concatenate([quat_wxyz[:, 1:], quat_wxyz[:, :1]], axis=1)).as_matrix()
 
 
-def initial_state(model, ref: Reference) -> np.ndarray:
+def initial_state(model: mujoco.MjModel, ref: Reference) -> np.ndarray:
     """mjSTATE_FULLPHYSICS vector of the reference's first step (time 0, qpos[0], qvel[0])."""
-    import mujoco  # noqa: PLC0415
-
     data = mujoco.MjData(model)
     data.qpos[:] = ref.qpos[0]
     data.qvel[:] = ref.qvel[0]

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from humos_sim.data import load_motion
+from humos_sim.data import Motion, load_motion
 from humos_sim.errors import InputError
 from tracking.controller import (
     TrackConfig,
@@ -124,8 +124,6 @@ def test_feedforward_balances_standing(adult_male_body):
     config = TrackConfig(feedforward=True)
     model, layout = build_model(adult_male_body, config)
     rest_root, rest_rot = adult_male_body.rest_pose(2)
-    from humos_sim.data import Motion
-
     still = hold_pose(Motion(rest_root.numpy(), rest_rot.numpy(), fps=30.0, name="rest"), 0.5)
     ref = build_reference(still, adult_male_body, config.timestep)
     ff = feedforward_torques(model, layout, ref, config)

@@ -16,20 +16,24 @@ Failure (first of, before the end of the clip):
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
-from humos_sim.skeleton import NUM_JOINTS
 from humos_sim.constants import GRAVITY
-from tracking.controller import TrackConfig
+from humos_sim.errors import InputError
+from humos_sim.skeleton import NUM_JOINTS
+from tracking.controller import Layout, TrackConfig
+from tracking.reference import Reference
 from tracking.result import ClipMetrics, TrackResult
+from tracking.types import Job, Prepared, Trajectory
 
-P95 = 95.0  # percentile reported for residual forces (issue 6)
+P95 = 95.0  # percentile reported for residual forces (our choice: a tail statistic beside the mean)
 STOPPED = "the simulator stopped (MuJoCo warning)"
 """Divergence reason when MuJoCo raised a warning (the step is replayed to name it)."""
 
 
 # ---- data in: states ----------------------------------------------------------------------------
-def split_state(model, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def split_state(model: mujoco.MjModel, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """time (n,), qpos (n, nq), qvel (n, nv) of mjSTATE_FULLPHYSICS rows (n, nstate)."""
     nq, nv = model.nq, model.nv
     return state[:, 0], state[:, 1:1 + nq], state[:, 1 + nq:1 + nq + nv]
@@ -69,10 +73,8 @@ def _first(mask: np.ndarray) -> int | None:
     return int(hits[0]) if hits.size else None
 
 
-def replay_warnings(model, state_before: np.ndarray, control: np.ndarray, spec: int) -> list[str]:
+def replay_warnings(model: mujoco.MjModel, state_before: np.ndarray, control: np.ndarray, spec: int) -> list[str]:
     """Names of the MuJoCo warnings raised by one step from ``state_before`` with ``control``."""
-    import mujoco  # noqa: PLC0415
-
     data = mujoco.MjData(model)
     mujoco.mj_setState(model, data, state_before, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_setState(model, data, control, spec)
@@ -81,10 +83,8 @@ def replay_warnings(model, state_before: np.ndarray, control: np.ndarray, spec: 
             if data.warning[i].number > 0]
 
 
-def joint_positions(model, qpos: np.ndarray, body_ids: np.ndarray) -> np.ndarray:
+def joint_positions(model: mujoco.MjModel, qpos: np.ndarray, body_ids: np.ndarray) -> np.ndarray:
     """MuJoCo body positions (n, 22, 3) of the SMPL joints for configurations (n, nq)."""
-    import mujoco  # noqa: PLC0415
-
     data = mujoco.MjData(model)
     out = np.full((len(qpos), NUM_JOINTS, 3), np.nan)
     for i, q in enumerate(qpos):
@@ -132,7 +132,7 @@ def frame_windows(frame_steps: np.ndarray, nstep: int) -> tuple[np.ndarray, np.n
 def hat_means(sums: np.ndarray, moments: np.ndarray, coef: np.ndarray) -> np.ndarray:
     """Window means from the running sums S(k) = sum_{j<k} x_j and moments M(k) = sum_{j<k} j x_j
     at each window's steps (a, c, b) on axis -2 (..., 3, C), and its ``frame_windows``
-    coefficients (..., 4): the same arithmetic as ``warp_kernels.window_means``."""
+    coefficients (..., 4): the same arithmetic as ``tracking.warp.kernels.window_means``."""
     s_a, s_c, s_b = sums[..., 0, :], sums[..., 1, :], sums[..., 2, :]
     m_a, m_c, m_b = moments[..., 0, :], moments[..., 1, :], moments[..., 2, :]
     l1, l0, r0, r1 = (coef[..., k:k + 1] for k in range(4))
@@ -151,7 +151,7 @@ def frame_means(values: np.ndarray, frame_steps: np.ndarray) -> np.ndarray:
     return means.reshape((len(frame_steps),) + values.shape[1:])
 
 
-def ground_wrench(sensordata: np.ndarray, layout) -> tuple[np.ndarray, np.ndarray]:
+def ground_wrench(sensordata: np.ndarray, layout: Layout) -> tuple[np.ndarray, np.ndarray]:
     """Net floor force on the body (nstep, 3) and its torque about the world origin (nstep, 3).
 
     ``floor_wrench`` reports, per MuJoCo's netforce reduction, the force and torque the body
@@ -162,9 +162,10 @@ def ground_wrench(sensordata: np.ndarray, layout) -> tuple[np.ndarray, np.ndarra
     return force, torque + np.cross(point, force)
 
 
-def center_of_pressure(force: np.ndarray, torque_origin: np.ndarray, min_fz: float) -> np.ndarray:
-    """Centre of pressure (n, 2) on z = 0 of a wrench about the origin (DESIGN.md: with c = 0,
-    p_x = -tau_y / F_z, p_y = tau_x / F_z); NaN where F_z <= ``min_fz``."""
+def center_of_pressure(force: np.ndarray, torque_origin: np.ndarray, min_fz: float | np.ndarray) -> np.ndarray:
+    """Centre of pressure (n, 2) on z = 0 of a wrench about the origin (that of a wrench about a
+    point c, docs/design.md "MuJoCo", with c = 0: p_x = -tau_y / F_z, p_y = tau_x / F_z); NaN where
+    F_z <= ``min_fz`` (N; one threshold, or one per row)."""
     cop = np.full((len(force), 2), np.nan)
     ok = force[:, 2] > min_fz
     cop[ok, 0] = -torque_origin[ok, 1] / force[ok, 2]
@@ -172,7 +173,7 @@ def center_of_pressure(force: np.ndarray, torque_origin: np.ndarray, min_fz: flo
     return cop
 
 
-def joint_torques(layout, control: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+def joint_torques(layout: Layout, control: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
     """Hinge actuator torques (nstep, 63) as MuJoCo computes them for position actuators:
     clamp(kp ctrl - kp q - kv qd, forcerange), at the state before each step."""
     nj = layout.joint_kp.shape[0]
@@ -181,7 +182,7 @@ def joint_torques(layout, control: np.ndarray, qpos: np.ndarray, qvel: np.ndarra
 
 
 # ---- out: per-clip metrics ------------------------------------------------------------------
-def _first_fall(frame_error: np.ndarray, frame_steps: np.ndarray, touches: np.ndarray, layout,
+def _first_fall(frame_error: np.ndarray, frame_steps: np.ndarray, touches: np.ndarray, layout: Layout,
                 config: TrackConfig, limit: int, dt: float) -> tuple[int | None, str]:
     """(failure step, reason) of the first fall before step ``limit``; (None, "") if none."""
     touched = np.flatnonzero(touches[:limit].any(axis=1))
@@ -208,7 +209,7 @@ def first_fall(mean_error: np.ndarray, frame_steps: np.ndarray, touch_step: int 
     return step, reason
 
 
-# Failure reasons, one wording for both backends (``tracking.warp_backend`` evaluates batches).
+# Failure reasons, one wording for both backends (``tracking.warp.reduction`` evaluates batches).
 def error_fall_reason(time: float, error: float, threshold: float) -> str:
     return f"fell at t={time:.3f} s: mean joint position error {error:.3f} m > {threshold:g} m"
 
@@ -242,8 +243,9 @@ def _stats(values: np.ndarray) -> tuple[float, float]:
     return float(values.mean()), percentile(values, P95)
 
 
-def clip_metrics(ref, layout, dt: float, fail_step, reason: str, joint_error: np.ndarray, rel_error: np.ndarray,
-                 frames: np.ndarray, force_stats: tuple[float, float], torque_stats: tuple[float, float],
+def clip_metrics(ref: Reference, layout: Layout, dt: float, fail_step: int | None, reason: str,
+                 joint_error: np.ndarray, rel_error: np.ndarray, frames: np.ndarray,
+                 force_stats: tuple[float, float], torque_stats: tuple[float, float],
                  effort: tuple[float, float, float], floor_force: np.ndarray) -> ClipMetrics:
     """Per-clip figures from per-frame errors and the residual/effort statistics (both backends).
 
@@ -258,7 +260,7 @@ def clip_metrics(ref, layout, dt: float, fail_step, reason: str, joint_error: np
                              force_stats, torque_stats, effort, support)
 
 
-def clip_metrics_from(duration: float, layout, dt: float, fail_step, reason: str, mpjpe_mm: float,
+def clip_metrics_from(duration: float, layout: Layout, dt: float, fail_step: int | None, reason: str, mpjpe_mm: float,
                       relative_mm: float, frames_evaluated: int, force_stats: tuple[float, float],
                       torque_stats: tuple[float, float], effort: tuple[float, float, float],
                       floor_support_n: float) -> ClipMetrics:
@@ -280,9 +282,11 @@ def clip_metrics_from(duration: float, layout, dt: float, fail_step, reason: str
     )
 
 
-def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco") -> TrackResult:
-    """The TrackResult of one simulated item (``tracking.rollout.Prepared`` + ``Trajectory``)."""
+def evaluate(prepared: Prepared, trajectory: Trajectory, config: TrackConfig, backend: str = "mujoco") -> TrackResult:
+    """The TrackResult of one simulated item (``tracking.types.Prepared`` + ``Trajectory``)."""
     model, layout, ref, job = prepared.model, prepared.layout, prepared.reference, prepared.job
+    if job is None:
+        raise InputError(f"prepared {prepared.motion_name!r}: no job to evaluate (failed_result gives its result)")
     dt, nstep = ref.dt, ref.nstep
     time, qpos_after, qvel_after = split_state(model, trajectory.state)
     qpos = np.concatenate([ref.qpos[:1], qpos_after])  # index k: time k dt
@@ -312,7 +316,7 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
     residual = trajectory.sensordata[:, layout.assist_sensor]
     if residual.shape[1] == 0:
         residual = np.zeros((nstep, 6))
-    # one pass over the per-step columns, in the device accumulator's order (warp_kernels.NACC_FIXED)
+    # one pass over the per-step columns, in the device accumulator's order (tracking.warp.kernels.NACC_FIXED)
     means = frame_means(np.concatenate([force, torque_o, residual, tau], axis=1), steps)
     mean_force, mean_torque = means[:, 0:3], means[:, 3:6]
     weight = layout.mass * GRAVITY
@@ -333,8 +337,9 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
     f_mean, f_p95 = _stats(np.linalg.norm(residual[:end, :3], axis=1))
     t_mean, t_p95 = _stats(np.linalg.norm(residual[:end, 3:], axis=1))
     tau_ok = tau[:end]
+    nan = float("nan")
     effort = ((float(np.sqrt(np.mean(tau_ok**2))), float(np.abs(tau_ok).mean()),
-               float(np.abs(tau_ok * qvel[:end, 6:]).sum(1).mean())) if end else (float("nan"),) * 3)
+               float(np.abs(tau_ok * qvel[:end, 6:]).sum(1).mean())) if end else (nan, nan, nan))
     metrics = clip_metrics(ref, layout, dt, fail_step, reason, joint_error, rel_error, frames,
                            (f_mean, f_p95), (t_mean, t_p95), effort, mean_force)
     return TrackResult(motion=prepared.motion_name, identity=prepared.identity.to_dict(),
@@ -342,13 +347,13 @@ def evaluate(prepared, trajectory, config: TrackConfig, backend: str = "mujoco")
                        metrics=metrics, arrays=arrays)
 
 
-def _warning_names(model, job, trajectory, step: int) -> list[str]:
+def _warning_names(model: mujoco.MjModel, job: Job, trajectory: Trajectory, step: int) -> list[str]:
     """Warnings raised by replaying step ``step`` from the state before it."""
     before = job.state0 if step == 0 else trajectory.state[step - 1]
     return replay_warnings(model, before, job.control[step], job.control_spec)
 
 
-def failed_result(prepared, config: TrackConfig, reason: str, backend: str = "mujoco") -> TrackResult:
+def failed_result(prepared: Prepared, config: TrackConfig, reason: str, backend: str = "mujoco") -> TrackResult:
     """A TrackResult for an item that could not be simulated at all."""
     ref = prepared.reference
     nan = float("nan")

@@ -15,8 +15,10 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
+from humos_sim.body import Body
 from humos_sim.data.motion import Motion, forward_kinematics, global_rotations
 from humos_sim.data.preprocess import heading_angle, translate
 from humos_sim.data.rotations import matrix_to_quaternion, rot_z
@@ -54,7 +56,7 @@ class Skinning:
     """Segments with a non-zero weight in each group."""
 
     @classmethod
-    def of(cls, body) -> "Skinning":
+    def of(cls, body: Body) -> "Skinning":
         weights = body.skin_weights.detach().cpu().numpy().astype(np.float64)
         verts = body.rest_vertices.detach().cpu().numpy().astype(np.float64)
         segment = body.vertex_segment.detach().cpu().numpy()
@@ -99,8 +101,6 @@ def single_thread_matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _hull(points: np.ndarray) -> np.ndarray:
     """The convex-hull vertices of a point set (all points when too few or flat for a hull)."""
-    from scipy.spatial import ConvexHull, QhullError  # noqa: PLC0415
-
     if len(points) < 5:
         return points
     try:
@@ -112,7 +112,7 @@ def _hull(points: np.ndarray) -> np.ndarray:
 _SKINNING: dict[tuple, Skinning] = {}
 
 
-def skinning(body) -> Skinning:
+def skinning(body: Body) -> Skinning:
     """The body's ``Skinning``, built once per identity, resolution and vertex count."""
     key = (body.identity.key(), body.resolution, int(body.rest_vertices.shape[0]))
     if key not in _SKINNING:
@@ -120,7 +120,7 @@ def skinning(body) -> Skinning:
     return _SKINNING[key]
 
 
-def lowest_vertex_heights(body, root_translation: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+def lowest_vertex_heights(body: Body, root_translation: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     """Height (T,) of the lowest vertex of the body posed by ``Body.pose``, every frame (exact)."""
     skin = skinning(body)
     out = []
@@ -144,7 +144,7 @@ def _rigid_min(row: np.ndarray, offset: np.ndarray, hull: np.ndarray, bones) -> 
     return out
 
 
-def lowest_vertex_height(body, root_translation: np.ndarray, rotations: np.ndarray) -> float:
+def lowest_vertex_height(body: Body, root_translation: np.ndarray, rotations: np.ndarray) -> float:
     """Height of the lowest posed vertex over the whole sequence (exact; equals
     ``lowest_vertex_heights(...).min()`` without skinning every vertex).
 
@@ -164,7 +164,7 @@ def lowest_vertex_height(body, root_translation: np.ndarray, rotations: np.ndarr
     return best
 
 
-def ground_motion(motion: Motion, body) -> tuple[Motion, float]:
+def ground_motion(motion: Motion, body: Body) -> tuple[Motion, float]:
     """The motion shifted vertically so the body's lowest vertex over the sequence is at z = 0
     (as ``humos_sim.data.preprocess.ground``, ~20x faster), and the shift applied (m)."""
     shift = -lowest_vertex_height(body, motion.root_translation, motion.rotations)
@@ -387,7 +387,7 @@ def _unwrap(angles: np.ndarray) -> np.ndarray:
     return out
 
 
-def build_reference(motion: Motion, body, dt: float, ground: bool = True) -> Reference:
+def build_reference(motion: Motion, body: Body, dt: float, ground: bool = True) -> Reference:
     """The motion as a reference for ``body``'s humanoid at physics step ``dt`` (s)."""
     if not 0 < dt <= 0.01:
         raise InputError(f"field 'dt': expected a physics step in (0, 0.01] s, got {dt!r}")

@@ -12,6 +12,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -123,7 +124,7 @@ class TrackResult:
                 "identity_label": self.identity_label, "config": self.config, **self.metrics.to_dict()}
 
     def item_dict(self) -> dict:
-        """The CLI's per-item JSON (issue 6)."""
+        """The per-item JSON of ``humos-sim track`` (its ``track.json``)."""
         m = self.metrics.to_dict()
         return {"motion": self.motion, "identity": self.identity_label, "success": m["success"],
                 "failure_reason": m["failure_reason"], "time_to_fall_s": m["time_to_fall_s"],
@@ -136,7 +137,7 @@ class TrackResult:
         stem = Path(stem)
         npz, js = stem.with_name(stem.name + ".npz"), stem.with_name(stem.name + ".json")
         summary = self.summary_dict()
-        arrays = {k: np.asarray(v) for k, v in self.arrays.items()}
+        arrays: dict[str, Any] = {k: np.asarray(v) for k, v in self.arrays.items()}  # savez's **kwds
         arrays["meta"] = np.array(json.dumps(summary))
         write_atomic(npz, lambda f: np.savez_compressed(f, **arrays))
         write_atomic(js, lambda f: f.write(json.dumps(summary, indent=2).encode()))
@@ -158,7 +159,8 @@ class TrackResult:
             raise InputError(f"track result {str(path)!r}: field 'format': expected {FORMAT!r}")
         fields = {f.name for f in dataclasses.fields(ClipMetrics)}
         # a field missing from an older file reads as NaN
-        metrics = ClipMetrics(**{k: (float("nan") if meta.get(k) is None and k != "time_to_fall_s" else meta[k])
-                                 for k in fields})
+        values: dict[str, Any] = {k: (float("nan") if meta.get(k) is None and k != "time_to_fall_s" else meta[k])
+                                  for k in fields}
+        metrics = ClipMetrics(**values)
         return cls(motion=meta["motion"], identity=meta["identity"], identity_label=meta["identity_label"],
                    config=meta["config"], metrics=metrics, arrays=arrays)
