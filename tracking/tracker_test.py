@@ -11,9 +11,10 @@ from humos_sim.data import Motion, load_motion
 from humos_sim.errors import InputError
 from tracking.backend import resolve_backend
 from tracking.controller import TrackConfig
+from tracking.mujoco_backend import MujocoBackend
 from tracking.planning import plan_calls
 from tracking.reference import hold_pose
-from tracking.tracker import PREPARE_ITEMS_PER_WORKER, Tracker, preparation_workers
+from tracking.tracker import NONFINITE_REASON, PREPARE_ITEMS_PER_WORKER, Tracker, preparation_workers
 
 IDENTITY = "adult-male"
 
@@ -108,6 +109,36 @@ def test_assisted_pathological_and_divergence(walk, monkeypatch, tmp_path):
     reason = results[2].metrics.failure_reason
     assert not results[2].success and reason.startswith("diverged") and "mjWARN_BADQVEL" in reason
     assert results[2].metrics.time_to_fall_s == 0.0
+
+
+def test_item_without_a_job_fails_alone(rest):
+    """An item prepared without a job (non-finite controls or initial state) fails without
+    simulating, next to one that runs; the backend's cost counts only the simulated rollout."""
+    tracker = Tracker(TrackConfig(), backend="mujoco")
+    good = tracker.prepare(hold_pose(rest, 0.5), IDENTITY)
+    results = tracker.run([dataclasses.replace(good, job=None), good])
+    assert not results[0].success and results[0].metrics.failure_reason == NONFINITE_REASON
+    assert results[0].config["backend"] == "mujoco" and results[1].success
+    cost = tracker.backend.cost
+    assert (cost.rollouts, cost.steps) == (1, good.reference.nstep) and cost.seconds > 0
+
+
+def test_rollouts_from_one_state_equal_each_alone(walk):
+    """A sampling optimiser's call: short rollouts from one state with perturbed controls in one
+    ``Backend.run`` equal, bit for bit, each rolled out alone on one thread."""
+    tracker = Tracker(TrackConfig(nthread=2), backend="mujoco")
+    job = tracker.prepare(walk, IDENTITY).job
+    rng = np.random.default_rng(0)
+    horizon = 50
+    start = job.control[:horizon]
+    copies = [dataclasses.replace(job, control=start + rng.normal(0.0, 0.05, start.shape)) for _ in range(4)]
+    together = tracker.backend.run(copies)
+    for copy, trajectory in zip(copies, together):
+        alone, = MujocoBackend(1).run([copy])
+        assert np.array_equal(trajectory.state, alone.state) and np.array_equal(trajectory.sensordata,
+                                                                                alone.sensordata)
+    assert not np.array_equal(together[0].state, together[1].state)  # the perturbations act
+    assert (tracker.backend.cost.rollouts, tracker.backend.cost.steps) == (4, 4 * horizon)
 
 
 def test_feedforward_improves_standing(rest):

@@ -17,7 +17,7 @@ from humos_sim.errors import InputError
 from tracking.controller import TrackConfig, build_model
 from tracking.metrics import evaluate
 from tracking.mujoco_backend import MujocoBackend
-from tracking.tracker import _prepare, track
+from tracking.tracker import NONFINITE_REASON, Tracker, _prepare, track
 from tracking.warp import backend as wb
 from tracking.warp import engine as warp_engine
 from tracking.warp import inputs as warp_inputs
@@ -183,6 +183,20 @@ def test_soft_vertical_assist_matches_the_cpu_backend(adult_male_body):
     assert abs(warp.metrics.mpjpe_mm - cpu.metrics.mpjpe_mm) < MPJPE_TOL_MM
     assert warp.metrics.residual_force_mean_n == pytest.approx(cpu.metrics.residual_force_mean_n, rel=1e-3)
     assert warp.metrics.floor_support_pct_bw == pytest.approx(cpu.metrics.floor_support_pct_bw, rel=1e-3, abs=0.1)
+
+
+def test_tracker_on_a_warp_backend_instance(runs):
+    """Tracker.run on a WarpBackend instance: an item without a job fails without simulating,
+    as on the CPU backend; the other gives the fixture's outcome; the cost counts only it."""
+    config, prepared = runs["config"], runs["prepared"]
+    backend = tw.WarpBackend(tw.WarpOptions(device="cpu"), max_speed=config.max_speed)
+    results = Tracker(config, backend).run([dataclasses.replace(prepared[1], job=None), prepared[0]])
+    assert not results[0].success and results[0].metrics.failure_reason == NONFINITE_REASON
+    assert results[0].config["backend"] == results[1].config["backend"] == "warp"
+    expected = rd.evaluate_reduced(prepared[0], runs["reduced"][0], config).metrics
+    assert results[1].success and abs(results[1].metrics.mpjpe_mm - expected.mpjpe_mm) < MPJPE_TOL_MM
+    assert (backend.cost.rollouts, backend.cost.steps) == (1, prepared[0].reference.nstep)
+    assert backend.cost.seconds > 0
 
 
 def test_batch_split_gives_same_results(runs):
