@@ -44,7 +44,7 @@ from tracking.warp.model import identity_fields, tree_key
 from tracking.warp.options import WarpOptions
 from tracking.warp.reduction import FramePlan, Reduced, evaluate_reduced_batch, frame_plan
 
-_MAX_BUFFER_DOUBLINGS = 3
+_MAX_BUFFER_DOUBLINGS = 3  # an overflowing batch reruns with 2x, 4x, 8x the buffers, then fails (our choice)
 # Jobs per Reduced that iter_reduced yields (ours): small enough that evaluating the first piece
 # overlaps copying out the rest of a batch, large enough to vectorise the evaluation.
 _YIELD_WORLDS = 1024
