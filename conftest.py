@@ -1,4 +1,5 @@
-"""Shared fixtures (root conftest: also seen by the *_test.py files inside the packages): one anny build and one body per identity for the whole test run.
+"""Shared fixtures (root conftest: also seen by the *_test.py files inside the packages): one anny
+build and one body per identity for the whole test run.
 
 anny's first build takes about a minute (its cache lives in $ANNY_CACHE_DIR); bodies are
 cached in $HUMOS_SIM_CACHE_DIR. Both are built at most once per test session here.
@@ -9,11 +10,12 @@ from __future__ import annotations
 import os
 
 import pytest
+import torch
+
+from humos_sim.body import load_body
 
 
 def _cuda_available() -> bool:
-    import torch  # noqa: PLC0415
-
     return torch.cuda.is_available()
 
 
@@ -34,13 +36,9 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope="session")
 def adult_male_body():
-    from humos_sim.body import load_body  # noqa: PLC0415
-
     return load_body("adult-male")
 
 
 @pytest.fixture(scope="session")
 def adult_male_body_low():
-    from humos_sim.body import load_body  # noqa: PLC0415
-
     return load_body("adult-male", "low")

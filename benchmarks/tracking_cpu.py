@@ -2,8 +2,8 @@
 
 Runs, on the same machine in one process: (1) the bare rollout — the tracking model (sensors,
 assist actuators) rolled out from the same initial states with the same control sequences,
-items, steps and threads, so only the tracking machinery differs; (2) the full tracking path of ``tracking.Tracker.track``
-(reference + feed-forward + controls, rollout, metrics), bodies and models built beforehand;
+items, steps and threads, so only the tracking machinery differs; (2) the full tracking path of
+``tracking.Tracker.track`` (reference + feed-forward + controls, rollout, metrics), bodies and models built beforehand;
 (3) its simulate-and-evaluate part alone (``Tracker.run`` on the prepared items, batch by batch). Prints steps/s,
 the ratio to the bare rate (goal >= 0.8, DESIGN.md "Performance bars") and the realtime factor
 (simulated seconds per wall second, all threads together).

@@ -202,7 +202,8 @@ def breakdown(reports: list, wall: float) -> str:
     the wall time with the rest (mostly waiting for the worker's last evaluations)."""
     device = sum(r.seconds + r.copy_seconds for r in reports)
     parts = {"build": sum(r.build_seconds for r in reports), "inputs": sum(r.input_seconds for r in reports),
-             "launch": sum(r.launch_seconds for r in reports), "waiting on device": sum(r.wait_seconds for r in reports),
+             "launch": sum(r.launch_seconds for r in reports),
+             "waiting on device": sum(r.wait_seconds for r in reports),
              "outputs": sum(r.output_seconds for r in reports)}
     parts["rest"] = wall - sum(parts.values())
     phases = {}

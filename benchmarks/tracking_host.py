@@ -25,7 +25,6 @@ import sys
 import time
 
 import numpy as np
-
 from tracking_gpu import prepare, repeat
 
 

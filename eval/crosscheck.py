@@ -25,11 +25,19 @@ from __future__ import annotations
 
 import dataclasses
 
+import mujoco
 import numpy as np
 import torch
+from scipy.interpolate import CubicSpline
 
+from eval.metrics import BOS_HEIGHT
+from humos_sim.body.model import Body
 from humos_sim.constants import GRAVITY
+from humos_sim.data.motion import Motion
 from humos_sim.physics import center_of_pressure, zmp
+from mjcf.convert import NQ, qpos_to_rotations, rotations_to_qpos
+from mjcf.humanoid import compile_humanoid
+from tracking import TrackConfig, TrackResult, track
 
 MIN_SUPPORT_FRACTION = 0.05  # ours: a vertical ground force (B's, the simulated) below 5 % of body weight = no support
 TRACKING_OK_M = 0.05  # ours: C is compared only where the mean body-position error is < 5 cm
@@ -61,8 +69,8 @@ class CrossCheck:
         mask = self.supported if frames == "reference" else self.sim_supported
         return d[mask & np.isfinite(d)]
 
-    def statistics(self) -> dict[str, dict[str, float | int]]:
-        out = {}
+    def statistics(self) -> dict[str, dict[str, float | None]]:
+        out: dict[str, dict[str, float | None]] = {}
         for key, (a, b, frames) in STAT_KEYS.items():
             if a not in self.points or b not in self.points:
                 out[key] = {"median": None, "p90": None, "max": None, "frames": 0}
@@ -77,14 +85,10 @@ class CrossCheck:
         return out
 
 
-def smooth_resample(motion, fps: float):
+def smooth_resample(motion: Motion, fps: float) -> Motion:
     """Resample through a cubic spline in qpos space (root position, root quaternion
     components, hinge angles), so accelerations stay continuous; slerp resampling would
     make them impulses at the original frames and the ZMP spike there."""
-    from scipy.interpolate import CubicSpline  # noqa: PLC0415
-
-    from mjcf.convert import qpos_to_rotations  # noqa: PLC0415
-
     qpos = reference_qpos(motion)
     t = np.arange(motion.num_frames) / motion.fps
     new_t = np.arange(0.0, t[-1] + 1e-9, 1.0 / fps)
@@ -94,20 +98,17 @@ def smooth_resample(motion, fps: float):
     return motion.replace(root_translation=root, rotations=rot, fps=float(fps))
 
 
-def reference_qpos(motion) -> np.ndarray:
-    from mjcf.convert import rotations_to_qpos  # noqa: PLC0415
-
+def reference_qpos(motion: Motion) -> np.ndarray:
     return rotations_to_qpos(motion.root_translation, motion.rotations)
 
 
-def inverse_dynamics_wrench(model, qpos: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def inverse_dynamics_wrench(model: mujoco.MjModel, qpos: np.ndarray,
+                            fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ground wrench the reference needs, per interior frame, from ``mj_inverse``.
 
     Returns force (N, 3) and torque (N, 3), world frame, about the point (N, 3) (the pelvis
     body origin, where MuJoCo's free joint applies its generalised force).
     """
-    import mujoco  # noqa: PLC0415
-
     m = model.__copy__()
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT  # contacts and limits off
     d = mujoco.MjData(m)
@@ -142,12 +143,10 @@ def ground_point_of_wrench(force: np.ndarray, torque: np.ndarray, point: np.ndar
 
 def _footprints(vertices: np.ndarray) -> np.ndarray:
     """Posed vertices below the base-of-support height, every frame pooled (K, 3)."""
-    from eval.metrics import BOS_HEIGHT  # noqa: PLC0415
-
     return vertices[vertices[..., 2] < BOS_HEIGHT]
 
 
-def analytic_points(body, motion) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+def analytic_points(body: Body, motion: Motion) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
     """A, A', A_humos, A'_humos and D on the interior frames, D's support mask, footprints."""
     posed = body.pose(torch.as_tensor(np.array(motion.root_translation)), torch.as_tensor(np.array(motion.rotations)))
     seg_points = body.posed_mass_points(posed)
@@ -163,12 +162,10 @@ def analytic_points(body, motion) -> tuple[dict[str, np.ndarray], np.ndarray, np
     return out, supported.numpy()[1:-1], _footprints(posed.vertices.numpy())
 
 
-def simulated_zmp(body, result, fps: float) -> np.ndarray:
+def simulated_zmp(body: Body, result: TrackResult, fps: float) -> np.ndarray:
     """E: the analytic ZMP (A's formula, six-point segment masses) of the configurations a
     ``TrackResult`` simulated, on the interior frames (N, 2); NaN where undefined, everywhere
     when the frames are not evenly spaced physics steps."""
-    from mjcf.convert import NQ, qpos_to_rotations  # noqa: PLC0415
-
     times = np.asarray(result.arrays["frame_times"], dtype=np.float64)
     if np.abs(times - times[0] - np.arange(len(times)) / fps).max() > STEP_TOLERANCE_S:
         return np.full((len(times) - 2, 2), np.nan)
@@ -178,15 +175,14 @@ def simulated_zmp(body, result, fps: float) -> np.ndarray:
     return np.where(res.valid.numpy()[:, None], res.zmp.numpy(), np.nan)
 
 
-def crosscheck(body, motion, model=None, sim=None) -> CrossCheck:
+def crosscheck(body: Body, motion: Motion, model: mujoco.MjModel | None = None,
+               sim: TrackResult | None = None) -> CrossCheck:
     """A, A', B, D, and C and E when ``sim``, the unassisted ``TrackResult`` of ``motion``
     (``simulate``), is given.
 
     ``motion`` should be grounded for ``body`` (``humos_sim.data.preprocess.ground``).
     """
     if model is None:
-        from mjcf.humanoid import compile_humanoid  # noqa: PLC0415
-
         _, model = compile_humanoid(body)
     pts, d_supported, footprints = analytic_points(body, motion)
     force, torque, point = inverse_dynamics_wrench(model, reference_qpos(motion), motion.fps)
@@ -211,14 +207,9 @@ def crosscheck(body, motion, model=None, sim=None) -> CrossCheck:
                       fps=motion.fps, footprints=footprints, sim_supported=sim_supported)
 
 
-def simulate(body, motion, assist: bool = False, assist_vertical_timeconst: float | None = None,
-             feedforward: bool = False):
-    """PD-track ``motion`` with ``body``'s humanoid (``tracking``, CPU backend; the assist's
-    vertical time constant and the inverse-dynamics feed-forward as ``TrackConfig``'s) and return
-    its ``TrackResult``, whose unassisted arrays give C and E."""
-    from tracking import TrackConfig, track  # noqa: PLC0415
-
+def simulate(body: Body, motion: Motion, config: TrackConfig | None = None) -> TrackResult:
+    """PD-track ``motion`` with ``body``'s humanoid (``tracking``, CPU backend; ``config`` defaults
+    to ``TrackConfig()``, unassisted) and return its ``TrackResult``, whose unassisted arrays give C
+    and E."""
     # the CPU backend explicitly: evaluation figures must not depend on the host's GPU
-    config = TrackConfig(assist=assist, assist_vertical_timeconst=assist_vertical_timeconst,
-                         feedforward=feedforward)
-    return track([(motion, body.identity)], config, backend="mujoco")[0]
+    return track([(motion, body.identity)], config or TrackConfig(), backend="mujoco")[0]

@@ -1,12 +1,15 @@
 """Cross-check acceptance (issue 7): A (analytic) vs B (inverse dynamics) in closed form."""
 
+import mujoco
 import numpy as np
 import pytest
 
-from eval.crosscheck import crosscheck
+from eval.crosscheck import crosscheck, simulate, smooth_resample
 from humos_sim.constants import GRAVITY
 from humos_sim.data import Motion, load_motion
 from humos_sim.data.preprocess import ground
+from mjcf.humanoid import compile_humanoid
+from tracking import TrackConfig, track
 
 
 def _com(body):
@@ -61,11 +64,6 @@ def test_static_stance_simulated_cop_is_com_projection(adult_male_body):
     """C: standing still (PD + inverse-dynamics feed-forward, unassisted), once settled the
     simulated floor CoP is the simulated body's CoM ground projection (< 2 mm) and lies within
     a centimetre of the reference CoM projection that A and B give."""
-    import mujoco
-
-    from mjcf.humanoid import compile_humanoid
-    from tracking import TrackConfig, track
-
     body = adult_male_body
     motion = _rigid_motion(body, 20.0, 41, np.zeros(3))
     result = track([(motion, body.identity)], TrackConfig(feedforward=True))[0]
@@ -91,8 +89,6 @@ def test_analytic_zmp_of_the_simulated_walk_is_its_contact_cop(adult_male_body):
     evaluation's 20 fps, where the per-frame wrench's triangle window makes the CoM part exact
     (measured median 2.5 mm over 17 frames; 9.4 mm with a box window over the frame). At 240 Hz
     the frames are not physics steps and E is undefined."""
-    from eval.crosscheck import simulate, smooth_resample
-
     body = adult_male_body
     motion = ground(smooth_resample(load_motion("deepmimic:walk"), 250.0), body)
     sim = simulate(body, motion)
@@ -108,4 +104,4 @@ def test_analytic_zmp_of_the_simulated_walk_is_its_contact_cop(adult_male_body):
     off_stats = crosscheck(body, off_steps, sim=simulate(body, off_steps)).statistics()
     assert off_stats["sim_zmp_vs_sim_cop_mm"]["frames"] == 0
     with pytest.raises(ValueError, match="unassisted"):
-        crosscheck(body, motion, sim=simulate(body, motion, assist=True))
+        crosscheck(body, motion, sim=simulate(body, motion, TrackConfig(assist=True)))

@@ -33,6 +33,8 @@ import numpy as np
 import torch
 from scipy.spatial import ConvexHull, QhullError
 
+from humos_sim.body.model import Body
+from humos_sim.data.motion import Motion
 from humos_sim.physics.cop import center_of_pressure
 from humos_sim.physics.losses import FOOT_CONTACT_HEIGHT
 from humos_sim.physics.zmp import zmp
@@ -115,7 +117,7 @@ def foot_skating(
     fps: float,
     *,
     foot_joints: tuple[int, ...] = FOOT_JOINTS,
-    contact_height: float = FOOT_CONTACT_HEIGHT,
+    contact_height: float | np.ndarray = FOOT_CONTACT_HEIGHT,
     speed_tol: float = SKATE_SPEED_TOL,
 ) -> np.ndarray:
     """Skating flag per adjacent frame pair, ``joints [T, J, 3] -> [T-1]`` bool.
@@ -246,7 +248,8 @@ def clip_metrics(
     )
 
 
-def motion_metrics(motion, body, *, variant: str = "standard", mass_model: str = "vertices") -> ClipMetrics:
+def motion_metrics(motion: Motion, body: Body, *, variant: str = "standard",
+                   mass_model: str = "vertices") -> ClipMetrics:
     """:class:`ClipMetrics` of ``motion`` (a Motion) posed on ``body`` (a Body).
 
     ``mass_model``: ``"vertices"`` (the seed's vertex masses) or ``"segments"`` (the six-point

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
+
+from eval.metrics import BOS_HEIGHT
+from humos_sim.io import atomic_write_bytes
 
 STYLE = {
     "A": dict(color="C0", label="A: analytic ZMP (mass points)"),
@@ -16,20 +20,16 @@ STYLE = {
 
 
 def _figure(*args, **kwargs):
-    import matplotlib  # noqa: PLC0415
+    import matplotlib  # noqa: PLC0415  (heavy; imported on first plot)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt  # noqa: PLC0415  (heavy)
 
     return plt, plt.subplots(*args, **kwargs)
 
 
 def _save(plt, fig, path) -> None:
     """PNG through a memory buffer and an atomic write."""
-    import io  # noqa: PLC0415
-
-    from humos_sim.io import atomic_write_bytes  # noqa: PLC0415
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
@@ -83,8 +83,6 @@ def plot_simulated(result, path: str | Path, title: str = "") -> None:
 
 def plot_topdown(result, path: str | Path, title: str = "") -> None:
     """Top-down view: footprints (low vertices), ZMP and CoP paths."""
-    from eval.metrics import BOS_HEIGHT  # noqa: PLC0415
-
     plt, (fig, ax) = _figure(figsize=(6, 6))
     low = result.footprints if result.footprints is not None else np.zeros((0, 3))
     if len(low):

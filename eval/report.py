@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 from humos_sim.io import atomic_write_bytes
@@ -61,8 +62,8 @@ def _embed(path: Path) -> str:
     return f"data:{mime};base64,{base64.b64encode(path.read_bytes()).decode()}"
 
 
-def write_report(out: str | Path, title: str = "humos-sim evaluation", figures: list[tuple[Path, str]] = (),
-                 notes: list[str] = ()) -> Path:
+def write_report(out: str | Path, title: str = "humos-sim evaluation",
+                 figures: Sequence[tuple[Path, str]] = (), notes: Sequence[str] = ()) -> Path:
     """report.html and report.md from ``out``/tables.md, summary.json and the figures."""
     out = Path(out)
     tables_md = (out / "tables.md").read_text()

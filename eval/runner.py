@@ -17,19 +17,34 @@ an interrupted run loses at most the item in flight. Tables and the summary are 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import traceback
 from pathlib import Path
 
+from tqdm import tqdm
+
+from eval.crosscheck import crosscheck, simulate
+from eval.metrics import motion_metrics
+from eval.tables import write_tables
+from humos_sim import options
+from humos_sim.body import Body, Identity, load_body
 from humos_sim.constants import LEARNING_FPS
+from humos_sim.data import Motion, load_motion
+from humos_sim.data.preprocess import ground, resample
 from humos_sim.errors import InputError
+from humos_sim.model.inference import default_model_file, load_model, retarget
+from tracking import TrackConfig, TrackResult
 
 BASELINES = ("simple", "simple-g", "source")
+NOT_IN_RESULTS = ("nthread",)  # TrackConfig fields that do not change a result (threads only split the work)
 
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
+    """What ``run_evaluation`` evaluates and how: items, methods, truncation, tracking."""
+
     motions: tuple[str, ...]
     """Motion specs (``deepmimic:walk``, ``file.npz``)."""
     identities: tuple[str, ...]
@@ -42,30 +57,35 @@ class EvalConfig:
     """Truncate each source motion to this duration (s); None keeps it whole."""
     simulate: bool = True
     """Run PD tracking (assisted and unassisted) for the simulation metrics."""
-    assist_vertical_timeconst: float | None = None
-    """Assisted tracking: time constant (s) of the assist's vertical axis
-    (``tracking.TrackConfig.assist_vertical_timeconst``); None keeps the stiff default."""
+    track: TrackConfig = TrackConfig(assist=True)
+    """PD tracking of the assisted run (``assist`` stays on); the unassisted run is the same with the
+    assist and its ``assist_vertical_timeconst`` off. A soft vertical time constant (e.g. 0.2 s) lets
+    the floor rather than the assist carry the weight where the reference's feet float."""
     shard: tuple[int, int] = (0, 1)
     """(index, count): this process evaluates the items with position % count == index."""
 
-    def validate(self) -> "EvalConfig":
-        if not self.motions:
-            raise InputError("--motions: expected at least one motion spec")
-        if not self.identities:
-            raise InputError("--identities: expected at least one identity spec")
+    def validate(self, prefix: str = "") -> EvalConfig:
+        options.check_types(self, prefix)
+        for name in ("motions", "identities", "methods"):
+            if not getattr(self, name):
+                raise options.bad_value(options.path(prefix, name), "at least one spec", getattr(self, name))
         for m in self.methods:
             if m not in BASELINES and m != "humos" and not m.startswith("humos:"):
-                raise InputError(f"--methods: unknown method {m!r}; expected simple, simple-g, source, humos or "
-                                 "humos:CKPT")
+                raise options.bad_value(options.path(prefix, "methods"), "simple, simple-g, source, humos or "
+                                        "humos:CKPT for each method", m)
         k, n = self.shard
         if not (n >= 1 and 0 <= k < n):
-            raise InputError(f"--shard: expected K/N with 0 <= K < N, got {k}/{n}")
-        if self.max_seconds is not None and not self.max_seconds > 0:
-            raise InputError(f"--max-seconds: expected a positive number, got {self.max_seconds}")
-        if self.assist_vertical_timeconst is not None and not self.assist_vertical_timeconst > 0:
-            raise InputError("--assist-vertical-timeconst: expected a time constant > 0 s, got "
-                             f"{self.assist_vertical_timeconst}")
+            raise options.bad_value(options.path(prefix, "shard"), "K/N with 0 <= K < N", f"{k}/{n}")
+        options.positive(self, "max_seconds", prefix=prefix)
+        if not self.track.assist:
+            raise options.bad_value(options.path(prefix, "track.assist"), "True (every item is tracked with and "
+                                    "without the assist; this is the assisted run)", self.track.assist)
+        self.track.validate(options.path(prefix, "track"))
         return self
+
+    def unassisted(self) -> TrackConfig:
+        """The tracking configuration of the unassisted run."""
+        return dataclasses.replace(self.track, assist=False, assist_vertical_timeconst=None)
 
 
 def item_key(motion: str, identity: str, method: str, digest: str = "") -> str:
@@ -76,7 +96,6 @@ def _method_fingerprint(method: str) -> str:
     """A humos method's checkpoint file (path, size, mtime): a retrained model re-evaluates."""
     if method in BASELINES:
         return method
-    from humos_sim.model.inference import default_model_file  # noqa: PLC0415
 
     path = Path(method.split(":", 1)[1]) if ":" in method else default_model_file()
     stat = path.stat() if path.is_file() else None
@@ -86,11 +105,11 @@ def _method_fingerprint(method: str) -> str:
 def config_digest(config: EvalConfig, method: str) -> str:
     """Hash of what an item's result depends on besides (motion, identity): a re-run with other
     settings or another checkpoint does not reuse old rows."""
-    import hashlib  # noqa: PLC0415
-
-    settings = [config.source_identity, config.max_seconds, config.simulate, _method_fingerprint(method)]
-    if config.assist_vertical_timeconst is not None:  # unset: the digests of runs made before it
-        settings.append(config.assist_vertical_timeconst)
+    settings: list[object] = [config.source_identity, config.max_seconds, config.simulate, _method_fingerprint(method)]
+    default, track = dataclasses.asdict(EvalConfig.track), dataclasses.asdict(config.track)
+    changed = {k: v for k, v in track.items() if v != default[k] and k not in NOT_IN_RESULTS}
+    if changed:  # none: the digests of runs made before tracking settings were part of them
+        settings.append(changed)
     payload = json.dumps(settings)
     return hashlib.sha256(payload.encode()).hexdigest()[:12]
 
@@ -129,35 +148,27 @@ class _Retargeter:
         """The (model, config, step) of a humos method (loaded once); None for the baselines."""
         if method in BASELINES:
             return None
-        from humos_sim.model.inference import load_model  # noqa: PLC0415
 
         path = method.split(":", 1)[1] if ":" in method else None
         if path not in self._models:
             self._models[path] = load_model(path)
         return self._models[path]
 
-    def __call__(self, method: str, motion, source, target_body):
-        from humos_sim.data.preprocess import ground  # noqa: PLC0415
-
+    def __call__(self, method: str, motion: Motion, source: Identity, target_body: Body) -> Motion:
         if method == "simple":
             return motion
         if method == "simple-g":
             return ground(motion, target_body)
-        from humos_sim.model.inference import retarget  # noqa: PLC0415
 
         model, config, _ = self.load(method)
         return retarget(model, config, motion, target_body.identity, source)
 
 
-def kinematic_metrics(body, motion) -> dict[str, float]:
-    from eval.metrics import motion_metrics  # noqa: PLC0415
-
+def kinematic_metrics(body: Body, motion: Motion) -> dict[str, float]:
     return motion_metrics(motion, body, mass_model="segments").summary()
 
 
-def crosscheck_stats(body, motion, sim=None) -> dict[str, float | None]:
-    from eval.crosscheck import crosscheck  # noqa: PLC0415
-
+def crosscheck_stats(body: Body, motion: Motion, sim: TrackResult | None = None) -> dict[str, float | None]:
     stats = crosscheck(body, motion, sim=sim).statistics()
     return {f"cc_{k}_median": v["median"] for k, v in stats.items()} | {
         f"cc_{k}_p90": v["p90"] for k, v in stats.items()}
@@ -167,32 +178,26 @@ SIM_KEYS = ("success", "time_to_fall_s", "mpjpe_mm", "mpjpe_root_relative_mm", "
             "residual_force_pct_bw", "residual_torque_mean_nm", "floor_support_pct_bw", "torque_rms_nm")
 
 
-def simulation_metrics(body, motion, assist_vertical_timeconst: float | None = None) -> tuple[dict, object]:
-    """Tracking metrics unassisted and assisted (``sim_unassisted_*``, ``sim_assisted_*``; the
-    assist's vertical time constant as ``EvalConfig``'s), and the unassisted ``TrackResult``
-    (for the cross-check's C and E)."""
-    from eval.crosscheck import simulate  # noqa: PLC0415
-
+def simulation_metrics(body: Body, motion: Motion, config: EvalConfig) -> tuple[dict, TrackResult]:
+    """Tracking metrics unassisted and assisted (``sim_unassisted_*``, ``sim_assisted_*``; tracked
+    as ``config.unassisted()`` and ``config.track``), and the unassisted ``TrackResult`` (for the
+    cross-check's C and E)."""
     row = {}
-    unassisted = None
-    for assist in (False, True):
-        result = simulate(body, motion, assist=assist,
-                          assist_vertical_timeconst=assist_vertical_timeconst if assist else None)
-        if not assist:
-            unassisted = result
+    results = {"sim_unassisted_": simulate(body, motion, config.unassisted()),
+               "sim_assisted_": simulate(body, motion, config.track)}
+    for prefix, result in results.items():
         metrics = result.metrics.to_dict()
-        prefix = "sim_assisted_" if assist else "sim_unassisted_"
         row.update({prefix + k: metrics[k] for k in SIM_KEYS})
         row[prefix + "failure_reason"] = metrics["failure_reason"]
-    row["sim_assisted_vertical_timeconst_s"] = assist_vertical_timeconst
-    return row, unassisted
+    row["sim_assisted_vertical_timeconst_s"] = config.track.assist_vertical_timeconst
+    return row, results["sim_unassisted_"]
 
 
-def evaluate_item(body, motion, config: EvalConfig) -> dict:
-    row = dict(kinematic_metrics(body, motion))
+def evaluate_item(body: Body, motion: Motion, config: EvalConfig) -> dict[str, object]:
+    row: dict[str, object] = dict(kinematic_metrics(body, motion))
     sim = None
     if config.simulate:
-        sim_row, sim = simulation_metrics(body, motion, config.assist_vertical_timeconst)
+        sim_row, sim = simulation_metrics(body, motion, config)
         row.update(sim_row)
     row.update(crosscheck_stats(body, motion, sim))
     return row
@@ -206,12 +211,6 @@ def plan_items(config: EvalConfig, all_shards: bool = False) -> list[tuple[str, 
 
 def run_evaluation(config: EvalConfig, out: str | Path, progress: bool = True) -> list[dict]:
     """Evaluate all (pending) items of this shard, then rewrite the tables; returns all rows."""
-    from tqdm import tqdm  # noqa: PLC0415
-
-    from humos_sim.body import Identity, load_body  # noqa: PLC0415
-    from humos_sim.data import load_motion  # noqa: PLC0415
-    from humos_sim.data.preprocess import resample  # noqa: PLC0415
-
     config.validate()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -255,7 +254,6 @@ def run_evaluation(config: EvalConfig, out: str | Path, progress: bool = True) -
         _append_row(items_file, row)
     planned = {item_key(*it, digests[it[2]]) for it in plan_items(config, all_shards=True)}
     rows = [row for key, row in read_items(out).items() if key in planned]
-    from eval.tables import write_tables  # noqa: PLC0415
 
     write_tables(rows, out, order=config.methods)
     return rows

@@ -7,7 +7,12 @@ import pytest
 import eval.runner as runner
 from eval.metrics import METRIC_KEYS
 from eval.runner import EvalConfig, read_items, run_evaluation
+from humos_sim.body import load_body
+from humos_sim.constants import LEARNING_FPS
+from humos_sim.data import load_motion
+from humos_sim.data.preprocess import resample
 from humos_sim.errors import InputError
+from tracking import TrackConfig
 
 CONFIG = EvalConfig(motions=("deepmimic:walk", "deepmimic:kick"), identities=("adult-male",),
                     methods=("simple", "simple-g"), max_seconds=0.8, simulate=False)
@@ -61,8 +66,11 @@ def test_bad_config_names_the_field():
         EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), methods=("copy",)).validate()
     with pytest.raises(InputError, match="shard"):
         EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), shard=(2, 2)).validate()
-    with pytest.raises(InputError, match="assist-vertical-timeconst"):
-        EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), assist_vertical_timeconst=-1.0).validate()
+    with pytest.raises(InputError, match="track.assist_vertical_timeconst: expected a positive number"):
+        EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",),
+                   track=TrackConfig(assist=True, assist_vertical_timeconst=-1.0)).validate()
+    with pytest.raises(InputError, match="track.assist: expected True"):
+        EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), track=TrackConfig()).validate()
 
 
 def test_failed_item_is_recorded_and_the_batch_continues(tmp_path, monkeypatch, adult_male_body):
@@ -90,12 +98,13 @@ def test_changed_settings_do_not_reuse_rows(tmp_path, adult_male_body):
 
 
 def test_assisted_rows_use_the_vertical_time_constant(tmp_path, adult_male_body):
-    """``assist_vertical_timeconst`` reaches the assisted tracking (the soft axis lets the floor
-    carry more of the weight) and keys the rows apart; unset, the digest is that of the runs
-    made before the option existed."""
+    """``track.assist_vertical_timeconst`` reaches the assisted tracking (the soft axis lets the
+    floor carry more of the weight) and keys the rows apart; with the default tracking settings
+    the digest is that of the runs made before they were part of it."""
     stiff_config = EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), methods=("simple",),
                               max_seconds=1.0)
-    soft_config = EvalConfig(**{**stiff_config.__dict__, "assist_vertical_timeconst": 0.2})
+    soft_config = EvalConfig(**{**stiff_config.__dict__,
+                                "track": TrackConfig(assist=True, assist_vertical_timeconst=0.2)})
     assert runner.config_digest(stiff_config, "simple") == "b66c3adf39e5"  # as computed before the option
     stiff, = run_evaluation(stiff_config, tmp_path, progress=False)
     soft, = run_evaluation(soft_config, tmp_path, progress=False)
@@ -109,11 +118,6 @@ def test_source_rows_are_the_motion_on_its_own_body(tmp_path, adult_male_body):
     """``source`` evaluates the unchanged motion on the source body it carries (DeepMimic: the
     fitted phenotype), not on the target: its row is the direct evaluation there, and differs
     from ``simple`` (the same motion on the target body)."""
-    from humos_sim.body import load_body
-    from humos_sim.constants import LEARNING_FPS
-    from humos_sim.data import load_motion
-    from humos_sim.data.preprocess import resample
-
     config = EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), methods=("simple", "source"),
                         max_seconds=0.8, simulate=False)
     rows = {r["method"]: r for r in run_evaluation(config, tmp_path, progress=False)}

@@ -7,16 +7,18 @@ from pathlib import Path
 
 import numpy as np
 
+from humos_sim.body import Body, Identity, load_body
+from humos_sim.constants import LEARNING_FPS
 from humos_sim.io import atomic_write_bytes
+from mjcf.humanoid import compile_humanoid
+from mjcf.render import render_frames
+from tracking.result import TrackResult
 
 
-def write_side_by_side_gif(body, sim_qpos: np.ndarray, ref_qpos: np.ndarray, path: str | Path,
+def write_side_by_side_gif(body: Body, sim_qpos: np.ndarray, ref_qpos: np.ndarray, path: str | Path,
                            fps: float = 20.0, width: int = 240, height: int = 320) -> Path:
     """GIF with the simulated humanoid on the left and the reference on the right."""
     from PIL import Image  # noqa: PLC0415  (a matplotlib dependency)
-
-    from mjcf.humanoid import compile_humanoid  # noqa: PLC0415
-    from mjcf.render import render_frames  # noqa: PLC0415
 
     _, model = compile_humanoid(body)
     nq = model.nq
@@ -30,12 +32,9 @@ def write_side_by_side_gif(body, sim_qpos: np.ndarray, ref_qpos: np.ndarray, pat
     return Path(path)
 
 
-def write_track_gif(result, path: str | Path, body=None) -> Path:
+def write_track_gif(result: TrackResult, path: str | Path, body: Body | None = None) -> Path:
     """``write_side_by_side_gif`` of a ``TrackResult`` (simulated vs reference) at its frame rate;
     ``body`` defaults to the result's identity."""
-    from humos_sim.body import Identity, load_body  # noqa: PLC0415
-    from humos_sim.constants import LEARNING_FPS  # noqa: PLC0415
-
     times = np.asarray(result.arrays["frame_times"])
     fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else LEARNING_FPS
     if body is None:

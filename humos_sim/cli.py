@@ -64,11 +64,14 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    # Offscreen rendering (track --video, the demo's GIF) needs a headless GL backend chosen before
+    # mujoco is first imported, which a subcommand's module may do; EGL works on CPU (Mesa) and NVIDIA.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         if args.smpl_model_dir is not None:
-            from humos_sim.body.smpl_backend import MODEL_DIR_ENV, set_model_dir  # noqa: PLC0415
+            from humos_sim.body.smpl_backend import MODEL_DIR_ENV, set_model_dir  # noqa: PLC0415 (lazy: only with the option)
 
             set_model_dir(args.smpl_model_dir)  # checks the folder (InputError)
             os.environ[MODEL_DIR_ENV] = str(args.smpl_model_dir)  # for worker processes

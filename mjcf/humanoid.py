@@ -10,11 +10,19 @@ supported by MuJoCo Warp with geom margin 0).
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import mujoco
 import numpy as np
 
 from humos_sim.constants import GRAVITY
+from humos_sim.io import atomic_write_bytes
 from humos_sim.skeleton import FOOT_SEGMENTS, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS
 from mjcf.options import HumanoidOptions
+
+if TYPE_CHECKING:  # only for annotations: mjcf needs no torch until a body is passed in
+    from humos_sim.body.model import Body
 
 # Hinge axes per joint, in the order they are applied (intrinsic Euler sequence, scipy's
 # upper-case convention). The middle axis carries the gimbal singularity at +-90 deg, so it
@@ -97,7 +105,7 @@ def hinge_names(joint: str) -> list[str]:
     return [f"{joint}_{a.lower()}" for a in EULER_ORDER[joint]]
 
 
-def _segment_points(body, j: int) -> np.ndarray:
+def _segment_points(body: Body, j: int) -> np.ndarray:
     seg = body.vertex_segment.numpy()
     return body.rest_vertices.numpy()[seg == j]
 
@@ -110,11 +118,10 @@ def _capsule_radius(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.median(radial))
 
 
-def _add_collision_geoms(sb, name: str, j: int, body, options: HumanoidOptions) -> None:
+def _add_collision_geoms(sb: mujoco.MjsBody, name: str, j: int, body: Body, options: HumanoidOptions) -> None:
     joints = body.rest_joints.numpy()
     origin = joints[j]
     pts = _segment_points(body, j)
-    import mujoco  # noqa: PLC0415
 
     common = dict(friction=[options.floor_friction, 0.005, 0.0001], margin=0.0,
                   contype=1, conaffinity=1 if options.self_collision else 0, density=0.0)
@@ -156,10 +163,8 @@ def _add_collision_geoms(sb, name: str, j: int, body, options: HumanoidOptions) 
                     fromto=np.concatenate([a - origin, b - origin]), size=[radius, 0, 0], rgba=rgba, **common)
 
 
-def build_humanoid(body, options: HumanoidOptions | None = None):
+def build_humanoid(body: Body, options: HumanoidOptions | None = None) -> mujoco.MjSpec:
     """MjSpec of the body's humanoid (``body``: a ``humos_sim.body.Body``)."""
-    import mujoco  # noqa: PLC0415
-
     options = (options or HumanoidOptions()).validate()
     spec = mujoco.MjSpec()
     spec.modelname = f"humos_{body.identity.label}"
@@ -180,7 +185,7 @@ def build_humanoid(body, options: HumanoidOptions | None = None):
     com = body.segment_com.numpy()
     inertia = body.segment_inertia.numpy()
     scale = body.total_mass / options.reference_mass
-    created = {}
+    created: dict[int, mujoco.MjsBody] = {}
     for j in BODY_ORDER:  # actuators then follow the qpos order of their hinges
         name = JOINT_NAMES[j]
         parent = spec.worldbody if j == 0 else created[PARENTS[j]]
@@ -234,7 +239,7 @@ ASSIST_AXES = ("x", "y", "z", "rx", "ry", "rz")
 """Components of the actuated root assist (gear rows: translation, then rotation in the target frame)."""
 
 
-def _rest_inertia_about_com(body) -> np.ndarray:
+def _rest_inertia_about_com(body: Body) -> np.ndarray:
     """Whole-body inertia tensor (3, 3) about the whole-body CoM in the rest pose (parallel axes)."""
     mass = body.segment_mass.numpy()
     com = body.segment_com.numpy()
@@ -243,11 +248,9 @@ def _rest_inertia_about_com(body) -> np.ndarray:
     return (body.segment_inertia.numpy() + shift).sum(0)
 
 
-def _add_assist_actuators(spec, body, options: HumanoidOptions) -> None:
+def _add_assist_actuators(spec: mujoco.MjSpec, body: Body, options: HumanoidOptions) -> None:
     """Six position actuators pulling pelvis_site towards root_target_site (ctrl 0 = on target),
     appended after the joint actuators, each with an actuatorfrc sensor of its name."""
-    import mujoco  # noqa: PLC0415
-
     timeconst, dampratio = options.assist_solref
     omega = np.full(len(ASSIST_AXES), 1.0 / timeconst)
     if options.assist_vertical_timeconst is not None:
@@ -270,16 +273,12 @@ _NETFORCE = 3
 
 
 def _condata(*fields: str) -> int:
-    import mujoco  # noqa: PLC0415
-
     return sum(1 << int(getattr(mujoco.mjtConDataField, f"mjCONDATA_{f}")) for f in fields)
 
 
-def _add_tracking_sensors(spec) -> None:
+def _add_tracking_sensors(spec: mujoco.MjSpec) -> None:
     """floor_wrench (found, force, torque, pos; netforce over the whole body) and a floor contact
     count floor_touch_<body> for every body off skeleton.FOOT_SEGMENTS."""
-    import mujoco  # noqa: PLC0415
-
     wrench = spec.add_sensor(name="floor_wrench", type=mujoco.mjtSensor.mjSENS_CONTACT,
                              objtype=mujoco.mjtObj.mjOBJ_XBODY, objname=JOINT_NAMES[0],
                              reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=FLOOR_NAME)
@@ -293,23 +292,19 @@ def _add_tracking_sensors(spec) -> None:
         touch.intprm[:3] = [_condata("FOUND"), 0, 1]
 
 
-def compile_humanoid(body, options: HumanoidOptions | None = None):
+def compile_humanoid(body: Body, options: HumanoidOptions | None = None) -> tuple[mujoco.MjSpec, mujoco.MjModel]:
     """(MjSpec, MjModel) of the body's humanoid."""
     spec = build_humanoid(body, options)
     return spec, spec.compile()
 
 
-def write_humanoid(body, path, options: HumanoidOptions | None = None) -> None:
+def write_humanoid(body: Body, path: str | Path, options: HumanoidOptions | None = None) -> None:
     """Write the model as MJCF XML (atomically; primitive geoms only, so no mesh assets)."""
-    from humos_sim.io import atomic_write_bytes  # noqa: PLC0415
-
     spec = build_humanoid(body, options)
     spec.compile()
     atomic_write_bytes(path, spec.to_xml().encode())
 
 
-def smpl_body_ids(model) -> np.ndarray:
+def smpl_body_ids(model: mujoco.MjModel) -> np.ndarray:
     """MuJoCo body id of every SMPL-22 joint, in SMPL order (MuJoCo numbers bodies depth-first)."""
-    import mujoco  # noqa: PLC0415
-
     return np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in JOINT_NAMES])

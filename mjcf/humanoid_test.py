@@ -4,13 +4,15 @@ import mujoco
 import numpy as np
 import pytest
 import torch
+from scipy.spatial.transform import Rotation
 
 from humos_sim.body import load_body
+from humos_sim.data import load_motion
+from humos_sim.errors import InputError
 from humos_sim.skeleton import JOINT_NAMES
 from mjcf.convert import HINGE_QPOS, qpos_to_rotations, rotations_to_qpos
 from mjcf.humanoid import compile_humanoid, hinge_names, smpl_body_ids, write_humanoid
 from mjcf.options import HumanoidOptions
-from humos_sim.errors import InputError
 
 IDENTITIES = ("adult-male", "adult-female", "tall-male", "short-female", "heavy-male")
 
@@ -44,7 +46,6 @@ def test_layout_and_qpos_roundtrip(adult_male_body):
     assert all(model.actuator_trnid[i, 0] == i + 1 for i in range(model.nu))  # ctrl follows qpos
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     rng = np.random.default_rng(0)
-    from scipy.spatial.transform import Rotation
 
     rot = Rotation.from_rotvec(rng.normal(size=(6, 22, 3)) * 0.5).as_matrix()
     tr = rng.normal(size=(6, 3))
@@ -53,8 +54,6 @@ def test_layout_and_qpos_roundtrip(adult_male_body):
 
 
 def test_forward_kinematics_matches_body_on_walk(adult_male_body):
-    from humos_sim.data import load_motion
-
     motion = load_motion("deepmimic:walk")
     body = adult_male_body
     _, model = compile_humanoid(body)
@@ -88,7 +87,8 @@ def test_xml_reloads(adult_male_body, tmp_path):
     path = tmp_path / "humanoid.xml"
     write_humanoid(adult_male_body, path)
     reloaded = mujoco.MjModel.from_xml_path(str(path))
-    assert reloaded.nq == 70 and abs(reloaded.body_subtreemass[1] / adult_male_body.total_mass - 1) < 1e-6  # XML keeps ~9 digits
+    # the XML keeps ~9 digits
+    assert reloaded.nq == 70 and abs(reloaded.body_subtreemass[1] / adult_male_body.total_mass - 1) < 1e-6
 
 
 def test_assist_weld_and_options(adult_male_body):
@@ -115,8 +115,8 @@ def test_soft_vertical_assist_gains(adult_male_body):
 
 
 def test_mujoco_warp_accepts_model(adult_male_body):
-    import mujoco_warp as mjw
-    import warp as wp
+    import mujoco_warp as mjw  # noqa: PLC0415  (heavy: the GPU port)
+    import warp as wp  # noqa: PLC0415  (heavy)
 
     wp.config.quiet = True
     _, model = compile_humanoid(adult_male_body)

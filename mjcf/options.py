@@ -1,16 +1,20 @@
-"""Options of the shape-scaled humanoid (a small validated dataclass)."""
+"""Options of the shape-scaled humanoid (a frozen configuration dataclass, ``humos_sim.options``)."""
 
 from __future__ import annotations
 
 import dataclasses
+from typing import Literal
 
-from humos_sim.errors import InputError
+from humos_sim import options
+from humos_sim.options import ConfigError, non_negative, positive
 
-ASSIST_MODES = ("weld", "actuators")
+MAX_TIMESTEP = 0.01  # s, our choice: PD tracking at the SMPLSim gains is unstable with longer steps
 
 
 @dataclasses.dataclass(frozen=True)
 class HumanoidOptions:
+    """How ``mjcf.humanoid`` builds one identity's humanoid: physics step, gains, limits, assist."""
+
     timestep: float = 0.002
     """Physics step (s); 2 ms is the usual step for PD-tracked humanoids (SMPLSim, PHC)."""
     floor_friction: float = 1.0
@@ -42,7 +46,7 @@ class HumanoidOptions:
     0.2 s: 1 % of the default stiffness) lets the floor carry the weight wherever the
     reference's feet float a little above it, so the residual measures the help needed to stay
     on the reference rather than how far its feet float."""
-    assist_mode: str = "weld"
+    assist_mode: Literal["weld", "actuators"] = "weld"
     """How the mocap root target pulls the pelvis: "weld" (equality "root_assist") or "actuators"
     (six position actuators "root_assist_<x|y|z|rx|ry|rz>" on a site transmission pelvis_site ->
     root_target_site, lengths in the target's frame, each with an actuatorfrc sensor of the same
@@ -53,25 +57,19 @@ class HumanoidOptions:
     on the floor) and, for every body not on skeleton.FOOT_SEGMENTS, its number of floor contacts
     ("floor_touch_<body>")."""
 
-    def validate(self) -> "HumanoidOptions":
-        for name in ("timestep", "floor_friction", "gain_scale", "reference_mass", "torque_scale"):
-            value = getattr(self, name)
-            if not value > 0:
-                raise InputError(f"option {name!r}: expected a positive number, got {value!r}")
-        for name in ("armature", "damping"):
-            if not getattr(self, name) >= 0:
-                raise InputError(f"option {name!r}: expected a number >= 0, got {getattr(self, name)!r}")
-        if not (len(self.assist_solref) == 2 and all(v > 0 for v in self.assist_solref)):
-            raise InputError(f"option 'assist_solref': expected (timeconst > 0, dampratio > 0), got {self.assist_solref!r}")
-        if self.assist_mode not in ASSIST_MODES:
-            raise InputError(f"option 'assist_mode': expected one of {ASSIST_MODES}, got {self.assist_mode!r}")
-        if self.assist_vertical_timeconst is not None:
-            if not self.assist_vertical_timeconst > 0:
-                raise InputError("option 'assist_vertical_timeconst': expected None or a time constant > 0 s, "
-                                 f"got {self.assist_vertical_timeconst!r}")
-            if self.assist_mode != "actuators":
-                raise InputError("option 'assist_vertical_timeconst': needs assist_mode 'actuators' (a weld "
-                                 f"has one stiffness for all axes), got assist_mode {self.assist_mode!r}")
-        if self.timestep > 0.01:
-            raise InputError(f"option 'timestep': expected <= 0.01 s for stable PD tracking, got {self.timestep}")
+    def validate(self, prefix: str = "") -> HumanoidOptions:
+        options.check_types(self, prefix)
+        positive(self, "timestep", "floor_friction", "gain_scale", "reference_mass", "torque_scale",
+                 "assist_vertical_timeconst", prefix=prefix)
+        non_negative(self, "armature", "damping", prefix=prefix)
+        if not all(v > 0 for v in self.assist_solref):
+            raise options.bad_value(options.path(prefix, "assist_solref"), "(timeconst > 0, dampratio > 0)",
+                                    self.assist_solref)
+        if self.assist_vertical_timeconst is not None and self.assist_mode != "actuators":
+            where = options.path(prefix, "assist_vertical_timeconst")
+            raise ConfigError(f"{where}: needs assist_mode 'actuators' (a weld has one stiffness for all axes), "
+                              f"got assist_mode {self.assist_mode!r}", field=where)
+        if self.timestep > MAX_TIMESTEP:
+            raise options.bad_value(options.path(prefix, "timestep"), f"<= {MAX_TIMESTEP} s for stable PD tracking",
+                                    self.timestep)
         return self

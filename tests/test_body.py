@@ -4,6 +4,7 @@ import numpy as np
 import torch
 import trimesh
 
+from eval.metrics import foot_skating
 from humos_sim.body import PRESETS, load_body
 from humos_sim.body.model import Body
 from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES, MIRROR
@@ -131,8 +132,6 @@ def test_joint_names_order():
 def test_legs_vertical_and_foot_contact_relative_to_rest(adult_male_body):
     """The rest legs are vertical (hip over ankle), and the foot joints count as touching the
     ground at their rest height but not 2 cm higher (eval.metrics, physics.slide)."""
-    from eval.metrics import foot_skating
-
     j = adult_male_body.rest_joints
     for side in ("l", "r"):
         hip, ankle = j[JOINT_INDEX[f"{side}_hip"]], j[JOINT_INDEX[f"{side}_ankle"]]

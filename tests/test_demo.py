@@ -8,6 +8,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from eval.metrics import METRIC_KEYS
 from humos_sim import cli
@@ -54,7 +55,6 @@ def test_report_is_self_contained_and_renders(demo_dir, tmp_path):
                     "--disable-background-networking", "--disable-component-update", "--disable-sync",
                     f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}", "--window-size=1200,1400",
                     (demo_dir / "report.html").as_uri()], check=True, capture_output=True, timeout=120)
-    from PIL import Image
 
     pixels = np.asarray(Image.open(shot).convert("L"), dtype=np.float64)
     dark = pixels < 128

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from humos_sim.body.fit import bone_lengths, fit_anny_identity
+from humos_sim.body.fit import _anny_joints, bone_lengths, fit_anny_identity
 from humos_sim.data import load_motion
 from humos_sim.data.deepmimic import SOURCE_PHENOTYPES, rest_skeleton
 
@@ -13,7 +13,6 @@ def test_fit_reproduces_the_shipped_deepmimic_identity():
     for key, value in SOURCE_PHENOTYPES.items():
         assert abs(ident.values[key] - value) < 1e-3, key
     # the fit beats the default adult presets
-    from humos_sim.body.fit import _anny_joints
 
     adult = bone_lengths(_anny_joints([ident.values, dict(ident.values, height=0.38, gender=0.0)]))
     target = bone_lengths(rest_skeleton())

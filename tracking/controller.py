@@ -25,6 +25,7 @@ import dataclasses
 
 import numpy as np
 
+from humos_sim import options
 from humos_sim.errors import InputError
 from humos_sim.skeleton import FOOT_SEGMENTS, JOINT_NAMES
 from mjcf.humanoid import ASSIST_AXES, compile_humanoid, smpl_body_ids
@@ -68,25 +69,23 @@ class TrackConfig:
     nthread: int | None = None
     """Rollout threads (None: all cores)."""
 
-    def validate(self) -> "TrackConfig":
-        for name in ("timestep", "gain_scale", "fall_error_m", "support_height_m", "max_speed"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                raise InputError(f"option {name!r}: expected a positive number, got {value!r}")
-        if not 0 <= self.min_support_fraction < 1:
-            raise InputError(f"option 'min_support_fraction': expected a number in [0, 1), got {self.min_support_fraction!r}")
+    def validate(self, prefix: str = "") -> TrackConfig:
+        options.check_types(self, prefix)
+        options.positive(self, "timestep", "gain_scale", "fall_error_m", "support_height_m", "max_speed",
+                         prefix=prefix)
+        options.in_range(self, "min_support_fraction", 0.0, 1.0, high_open=True, prefix=prefix)
+        options.non_negative(self, "nthread", prefix=prefix)
         if self.assist_vertical_timeconst is not None and not self.assist:
-            raise InputError("option 'assist_vertical_timeconst': only applies with assist=True (--assist), got "
-                             f"{self.assist_vertical_timeconst!r} without it")
-        if self.nthread is not None and (not isinstance(self.nthread, int) or self.nthread < 0):
-            raise InputError(f"option 'nthread': expected None or an integer >= 0, got {self.nthread!r}")
-        self.humanoid_options().validate()
+            where = options.path(prefix, "assist_vertical_timeconst")
+            raise options.ConfigError(f"{where}: only applies with assist=True (--assist), got "
+                                      f"{self.assist_vertical_timeconst!r} without it", field=where)
+        self.humanoid_options().validate(prefix)
         return self
 
     def humanoid_options(self) -> HumanoidOptions:
         """The humanoid this configuration tracks with (tracking sensors always on)."""
         return HumanoidOptions(timestep=self.timestep, gain_scale=self.gain_scale, mocap_root=self.assist,
-                               assist_mode="actuators", assist_solref=tuple(self.assist_solref),
+                               assist_mode="actuators", assist_solref=self.assist_solref,
                                assist_vertical_timeconst=self.assist_vertical_timeconst,
                                tracking_sensors=True)
 

@@ -52,6 +52,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import warp as wp
 
+from humos_sim import options
 from humos_sim.errors import InputError
 from humos_sim.skeleton import NUM_JOINTS
 from tracking import warp_kernels as kernels
@@ -119,15 +120,12 @@ class WarpOptions:
     cuda_graph: bool = True
     """Capture the step loop in a CUDA graph on CUDA devices (False: launch step by step)."""
 
-    def validate(self) -> "WarpOptions":
-        if self.max_worlds is not None and (not isinstance(self.max_worlds, int) or self.max_worlds < 1):
-            raise InputError(f"option 'max_worlds': expected None or an integer >= 1, got {self.max_worlds!r}")
-        if not 0 < self.memory_fraction <= 1:
-            raise InputError(f"option 'memory_fraction': expected a number in (0, 1], got {self.memory_fraction!r}")
-        for name in ("nconmax", "njmax", "graph_steps"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise InputError(f"option {name!r}: expected an integer >= 1, got {value!r}")
+    def validate(self, prefix: str = "") -> WarpOptions:
+        options.check_types(self, prefix)
+        for name in ("max_worlds", "nconmax", "njmax", "graph_steps"):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
+                raise options.bad_value(options.path(prefix, name), "an integer >= 1", getattr(self, name))
+        options.in_range(self, "memory_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
         return self
 
     def resolved_device(self) -> str:

@@ -14,6 +14,7 @@ import itertools
 import numpy as np
 import torch
 
+from humos_sim.body.anny_backend import SMPL_TO_ANNY, anny_model
 from humos_sim.body.identity import ADULT_AGE, Identity
 from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES
 
@@ -38,8 +39,6 @@ def bone_lengths(joints: np.ndarray) -> np.ndarray:
 
 def _anny_joints(candidates: list[dict[str, float]]) -> np.ndarray:
     """Rest SMPL-22 joints (B, 22, 3) of anny bodies, one batched forward pass."""
-    from humos_sim.body.anny_backend import SMPL_TO_ANNY, anny_model  # noqa: PLC0415
-
     model = anny_model("full")
     phen = {k: torch.tensor([c[k] for c in candidates], dtype=torch.float64) for k in candidates[0]}
     with torch.no_grad():

@@ -36,7 +36,7 @@ class SegmentInertials:
 
 def _inside_and_segment(vertices, faces, skin_weights, points):
     """Winding-number inside test and dominant segment of the closest surface point."""
-    import warp as wp  # noqa: PLC0415
+    import warp as wp  # noqa: PLC0415  (heavy; imported on first use)
 
     wp.config.quiet = True
     wp.init()
@@ -68,7 +68,7 @@ def _inside_and_segment(vertices, faces, skin_weights, points):
 @functools.lru_cache(maxsize=1)
 def _query_kernel():
     """warp kernel: winding-number sign and closest face of each point (built on first use)."""
-    import warp as wp  # noqa: PLC0415
+    import warp as wp  # noqa: PLC0415  (heavy; imported on first use)
 
     @wp.kernel
     def query(mesh: wp.uint64, points: wp.array(dtype=wp.vec3), accuracy: float,

@@ -7,6 +7,8 @@ rotations and the root translation, batched over leading dimensions).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import io
 import logging
 import os
 from pathlib import Path
@@ -15,9 +17,13 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from humos_sim.body.identity import Identity
+from humos_sim.body import anny_backend, smpl_backend
 from humos_sim.body import mass as mass_model
-from humos_sim.skeleton import NUM_JOINTS, PARENTS
+from humos_sim.body.identity import Identity
+from humos_sim.errors import InputError
+from humos_sim.io import atomic_write_bytes
+from humos_sim.physics.losses import FOOT_CONTACT_HEIGHT
+from humos_sim.skeleton import FOOT_JOINTS, NUM_JOINTS, PARENTS
 
 log = logging.getLogger(__name__)
 CACHE_VERSION = 2  # bump when the template or the mass model changes
@@ -78,9 +84,6 @@ class Body:
         """(4,) contact heights of the foot joints (``skeleton.FOOT_JOINTS``): a joint touches the
         ground when it is less than ``tolerance`` above its height in the grounded rest pose
         (the ankle joint stands ~8 cm above the sole, so an absolute 1.5 cm test never fires)."""
-        from humos_sim.physics.losses import FOOT_CONTACT_HEIGHT  # noqa: PLC0415
-        from humos_sim.skeleton import FOOT_JOINTS  # noqa: PLC0415
-
         tol = FOOT_CONTACT_HEIGHT if tolerance is None else tolerance
         return self.rest_joints[list(FOOT_JOINTS), 2] + tol
 
@@ -191,10 +194,7 @@ class BatchPoser:
 
 # ---- building and caching ---------------------------------------------------------------------
 def _build_arrays(identity: Identity, resolution: str) -> dict[str, np.ndarray]:
-    if identity.backend == "anny":
-        from humos_sim.body.anny_backend import build_template  # noqa: PLC0415
-    else:
-        from humos_sim.body.smpl_backend import build_template  # noqa: PLC0415
+    build_template = (anny_backend if identity.backend == "anny" else smpl_backend).build_template
     full = build_template(identity, "full")
     inertials = mass_model.voxel_inertials(full.vertices, full.faces, full.skin_weights)
     points, point_masses = mass_model.six_mass_points(inertials.mass, inertials.com, inertials.inertia)
@@ -218,19 +218,11 @@ def default_cache_dir() -> Path:
 def _cache_path(identity: Identity, resolution: str, cache_dir: Path) -> Path:
     key = identity.key()
     if identity.backend == "smpl":  # the body also depends on the user's model files
-        import hashlib  # noqa: PLC0415
-
-        from humos_sim.body.smpl_backend import model_fingerprint  # noqa: PLC0415
-
-        key = hashlib.sha256(f"{key}|{model_fingerprint(identity.gender)}".encode()).hexdigest()[:16]
+        key = hashlib.sha256(f"{key}|{smpl_backend.model_fingerprint(identity.gender)}".encode()).hexdigest()[:16]
     return cache_dir / f"body_v{CACHE_VERSION}_{identity.backend}_{key}_{resolution}.npz"
 
 
 def _atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    import io  # noqa: PLC0415
-
-    from humos_sim.io import atomic_write_bytes  # noqa: PLC0415
-
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
@@ -245,8 +237,6 @@ def load_body(identity: Identity | str, resolution: str = "full", *, cache_dir: 
     if resolution not in RESOLUTIONS:
         raise ValueError(f"resolution: expected one of {RESOLUTIONS}, got {resolution!r}")
     if identity.backend == "smpl" and resolution != "full":
-        from humos_sim.errors import InputError  # noqa: PLC0415
-
         raise InputError(f"resolution {resolution!r} is not available for SMPL identities "
                          "(SMPL has a single 6 890-vertex mesh): use resolution 'full'")
     cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()

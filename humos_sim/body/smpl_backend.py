@@ -144,7 +144,7 @@ def _read_raw(path: Path) -> dict:
 def _without_hand_pca(path: Path) -> dict:
     """A data struct for smplx from a SMPL+H file that lacks the MANO hand PCA: the hand pose
     is never used here (rest pose only), so an identity basis and zero mean stand in for it."""
-    from smplx.utils import Struct  # noqa: PLC0415
+    from smplx.utils import Struct  # noqa: PLC0415  (optional, non-commercial)
 
     data = _read_raw(path)
     data.setdefault("hands_componentsl", np.eye(MANO_HAND_DOF))
@@ -282,6 +282,6 @@ def build_template(identity: Identity, resolution: str = "full") -> Template:
 
 
 __all__ = [
-    "MODEL_DIR_ENV", "SETUP_HINT", "SMPL_TO_WORLD", 
+    "MODEL_DIR_ENV", "SETUP_HINT", "SMPL_TO_WORLD",
     "build_template", "find_model_file", "fold_weights", "model_dir", "model_fingerprint", "set_model_dir",
 ]

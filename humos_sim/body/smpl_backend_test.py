@@ -18,8 +18,8 @@ import scipy.sparse
 import torch
 import trimesh
 
-from humos_sim.body import Identity, load_body
-from humos_sim.body import smpl_backend
+from humos_sim import cli
+from humos_sim.body import Identity, load_body, smpl_backend
 from humos_sim.body.mass import BODY_DENSITY
 from humos_sim.errors import InputError
 from humos_sim.skeleton import JOINT_INDEX, NUM_JOINTS
@@ -332,8 +332,6 @@ def test_bad_model_file_is_an_input_error(tmp_path):
 
 
 def test_cli_flag_sets_the_directory(smpl_files, monkeypatch, capsys):
-    from humos_sim import cli
-
     monkeypatch.setenv(smpl_backend.MODEL_DIR_ENV, "/nonexistent")
     with pytest.raises(InputError):
         smpl_backend.model_dir()

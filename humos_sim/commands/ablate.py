@@ -7,6 +7,10 @@ same motions and identities (``eval.runner``) into ``OUT/eval`` with Tab. 3 in `
 
 from __future__ import annotations
 
+from humos_sim.model.config import ALIASES, HumosConfig
+from humos_sim.options import add_flags, add_set_argument
+from humos_sim.train.loop import RunOptions
+
 DEFAULT_CONFIGS = "cycle;cycle+physics;cycle+physics+dyn"
 DEFAULT_MOTIONS = "deepmimic:walk,deepmimic:run,deepmimic:jump"
 DEFAULT_IDENTITIES = "adult-female,heavy-male,short-female"
@@ -15,13 +19,12 @@ DEFAULT_IDENTITIES = "adult-female,heavy-male,short-female"
 def add_arguments(parser) -> None:
     parser.add_argument("--configs", default=DEFAULT_CONFIGS,
                         help=f"';'-separated configs NAME[,KEY=VALUE...] (default {DEFAULT_CONFIGS!r})")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override applied to every config (e.g. model.latent_dim=128); repeatable")
+    add_set_argument(parser, HumosConfig, covered=["name"], aliases=ALIASES)  # applied to every config
     parser.add_argument("--out", required=True, help="output folder (train/ and eval/ under it)")
     parser.add_argument("--steps", type=int, default=None, help="training steps per config")
     parser.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
                         help="training wall time per config (resume later)")
-    parser.add_argument("--device", default="auto", choices=("auto", "cuda", "cpu"))
+    add_flags(parser, RunOptions, {"device": "--device"})
     parser.add_argument("--retrain", action="store_true", help="delete and retrain existing runs")
     parser.add_argument("--motions", default=DEFAULT_MOTIONS, help="motions to evaluate on")
     parser.add_argument("--identities", default=DEFAULT_IDENTITIES, help="target identities")
@@ -43,8 +46,8 @@ def run(args) -> int:
     from humos_sim.commands.evaluate import split_specs  # noqa: PLC0415
     from humos_sim.errors import InputError  # noqa: PLC0415
     from humos_sim.model.config import get_config  # noqa: PLC0415
-    from humos_sim.train.checkpoint import read_model_file  # noqa: PLC0415
-    from humos_sim.train.loop import RunOptions, train  # noqa: PLC0415
+    from humos_sim.model.weights import read_model_file  # noqa: PLC0415
+    from humos_sim.train.loop import train  # noqa: PLC0415
 
     specs = [s.strip() for s in args.configs.split(";") if s.strip()]
     if not specs:

@@ -2,21 +2,24 @@
 
 from __future__ import annotations
 
+import trimesh
+
+from humos_sim.body.model import RESOLUTIONS
 from humos_sim.commands._common import add_identity_argument, print_json
+from humos_sim.errors import InputError
 from humos_sim.io import atomic_write_bytes
+from humos_sim.skeleton import JOINT_NAMES
 
 
 def add_arguments(parser) -> None:
     add_identity_argument(parser)
-    parser.add_argument("--resolution", choices=("full", "low"), default="full", help="mesh resolution")
+    parser.add_argument("--resolution", choices=RESOLUTIONS, default=RESOLUTIONS[0], help="mesh resolution")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--export", metavar="PATH.ply", help="write the rest mesh (PLY, OBJ or STL)")
 
 
 def body_summary(body) -> dict:
     """The JSON figures of a body (height, mass, volume, segments, rest joints)."""
-    from humos_sim.skeleton import JOINT_NAMES  # noqa: PLC0415
-
     return {
         "identity": body.identity.to_dict(),
         "height_m": body.height,
@@ -35,10 +38,6 @@ def body_summary(body) -> dict:
 
 
 def export_mesh(body, path: str) -> None:
-    import trimesh  # noqa: PLC0415
-
-    from humos_sim.errors import InputError  # noqa: PLC0415
-
     suffix = path.rsplit(".", 1)[-1].lower() if "." in path else ""
     if suffix not in ("ply", "obj", "stl"):
         raise InputError(f"--export: expected a .ply, .obj or .stl path, got {path!r}")

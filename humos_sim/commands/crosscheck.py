@@ -4,11 +4,15 @@ from __future__ import annotations
 
 from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
 from humos_sim.io import atomic_write_bytes
+from humos_sim.options import add_flags, add_set_argument, from_args
+from tracking.controller import TrackConfig
 
 # A divisor of the 500 Hz physics rate (TrackConfig.timestep, 2 ms), so each frame is a physics
 # step and E is defined; A-B's differencing error is O(h^2): median 0.007 mm on the walk, 0.15 mm
 # on the run at 250 Hz.
 DEFAULT_FPS = 250.0
+FLAGS = {"feedforward": "--feedforward"}
+"""TrackConfig field -> its flag (the simulation for C and E; unassisted, ``--set`` any other field)."""
 
 
 def add_arguments(parser) -> None:
@@ -20,9 +24,9 @@ def add_arguments(parser) -> None:
                         "qpos space; 0 keeps the motion's own frames; E needs a divisor of 500)")
     parser.add_argument("--no-sim", action="store_true",
                         help="skip C and E (the simulated CoP, and the analytic ZMP of the simulated motion)")
-    parser.add_argument("--feedforward", action="store_true",
-                        help="track with inverse-dynamics feed-forward: the body follows the reference "
-                             "longer, so A - C covers more frames (walk at 250 Hz: 91 against 50)")
+    add_flags(parser, TrackConfig, FLAGS)  # feed-forward: the body follows the reference longer, so A - C
+    # covers more frames (walk at 250 Hz: 91 against 50)
+    add_set_argument(parser, TrackConfig, covered=FLAGS)
     parser.add_argument("--json", action="store_true", help="print the statistics as JSON")
 
 
@@ -43,12 +47,15 @@ def run(args) -> int:
 
     if not args.fps >= 0:
         raise InputError(f"--fps: expected a number >= 0, got {args.fps}")
+    track = from_args(TrackConfig(), args, FLAGS)
+    if track.assist:
+        raise InputError("--set assist: C and E need an unassisted simulation (the assist is not a floor force)")
     body = load_body(Identity.parse(args.identity))
     motion = load_motion(args.motion)
     if args.fps:
         motion = smooth_resample(motion, args.fps)
     motion = ground(motion, body)
-    sim = None if args.no_sim else simulate(body, motion, feedforward=args.feedforward)
+    sim = None if args.no_sim else simulate(body, motion, track)
     result = crosscheck(body, motion, sim=sim)
     stats = result.statistics()
     if sim is not None and np.isnan(result.points["E"]).all():
@@ -66,7 +73,8 @@ def run(args) -> int:
     else:
         for key, s in stats.items():
             if s["frames"]:
-                print(f"{key:<40} median {s['median']:8.2f}  p90 {s['p90']:8.2f}  max {s['max']:8.2f}  ({s['frames']} frames)")
+                print(f"{key:<40} median {s['median']:8.2f}  p90 {s['p90']:8.2f}  max {s['max']:8.2f}  "
+                      f"({s['frames']} frames)")
             else:
                 print(f"{key:<40} n/a")
     return 0

@@ -7,6 +7,15 @@ MuJoCo, the analytic-vs-simulator cross-check, tables and ``report.html`` under 
 
 from __future__ import annotations
 
+from eval.crosscheck import crosscheck, simulate, smooth_resample
+from eval.plots import plot_crosscheck
+from eval.video import write_track_gif
+from humos_sim.body import load_body
+from humos_sim.data import load_motion
+from humos_sim.data.preprocess import ground, resample
+from humos_sim.model.inference import default_model_file
+from tracking import TrackConfig
+
 DEMO_CLIPS = ("deepmimic:walk", "deepmimic:run", "deepmimic:jump", "deepmimic:kick", "deepmimic:punch",
               "deepmimic:spin", "deepmimic:dance_a", "deepmimic:walker/turn_left0")
 QUICK_CLIPS = ("deepmimic:walk", "deepmimic:run")
@@ -26,47 +35,32 @@ def add_arguments(parser) -> None:
 
 def demo_methods() -> tuple[str, ...]:
     """Simple, Simple-G, and HUMOS when a model is installed."""
-    from humos_sim.model.inference import default_model_file  # noqa: PLC0415
-
     return ("simple", "simple-g") + (("humos",) if default_model_file().is_file() else ())
 
 
-def crosscheck_figures(out, clip: str, identity: str, simulate: bool) -> list:
-    """Cross-check plots of one item (250 Hz cubic-spline time base); with ``simulate`` also C
+def crosscheck_figures(out, clip: str, identity: str, with_sim: bool) -> list:
+    """Cross-check plots of one item (250 Hz cubic-spline time base); with ``with_sim`` also C
     and E from an unassisted simulation, and E against C over time."""
-    from eval.crosscheck import crosscheck, simulate as simulate_item, smooth_resample  # noqa: PLC0415
-    from eval.plots import plot_crosscheck  # noqa: PLC0415
-    from humos_sim.body import load_body  # noqa: PLC0415
-    from humos_sim.data import load_motion  # noqa: PLC0415
-    from humos_sim.data.preprocess import ground  # noqa: PLC0415
-
     body = load_body(identity)
     motion = ground(smooth_resample(load_motion(clip), CROSSCHECK_FPS), body)
-    result = crosscheck(body, motion, sim=simulate_item(body, motion) if simulate else None)
+    result = crosscheck(body, motion, sim=simulate(body, motion) if with_sim else None)
     return plot_crosscheck(result, out, "crosscheck", f"{clip} / {identity}")
 
 
 def tracking_video(out, clip: str, identity: str, seconds: float) -> list:
     """GIF of the assisted simulation (left) next to the reference (right), or [] with a note
     when no offscreen OpenGL is available (MUJOCO_GL=egl or osmesa)."""
-    from eval.crosscheck import simulate  # noqa: PLC0415
-    from eval.video import write_track_gif  # noqa: PLC0415
-    from humos_sim.body import load_body  # noqa: PLC0415
-    from humos_sim.data import load_motion  # noqa: PLC0415
-    from humos_sim.data.preprocess import resample  # noqa: PLC0415
-
     body = load_body(identity)
     motion = resample(load_motion(clip), VIDEO_FPS)
     frames = int(seconds * VIDEO_FPS) + 1
     motion = motion.replace(root_translation=motion.root_translation[:frames], rotations=motion.rotations[:frames])
-    result = simulate(body, motion, assist=True)
+    result = simulate(body, motion, TrackConfig(assist=True))
     path = out / "tracking.gif"
     write_track_gif(result, path, body)
     return [(path, f"{clip} / {identity}: simulated (left, assisted PD tracking) vs reference (right)")]
 
 
 def run(args) -> int:
-    import os  # noqa: PLC0415
     import time  # noqa: PLC0415
     from pathlib import Path  # noqa: PLC0415
 
@@ -74,7 +68,6 @@ def run(args) -> int:
     from eval.runner import EvalConfig, run_evaluation  # noqa: PLC0415
 
     start = time.perf_counter()
-    os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering for the video
     out = Path(args.out)
     config = EvalConfig(
         motions=QUICK_CLIPS if args.quick else DEMO_CLIPS,

@@ -2,6 +2,16 @@
 
 from __future__ import annotations
 
+import glob
+
+from eval.runner import EvalConfig
+from humos_sim.errors import InputError
+from humos_sim.options import add_flags, add_set_argument, field_default, from_args
+
+FLAGS = {"source_identity": "--source-identity", "max_seconds": "--max-seconds", "simulate": "--no-sim",
+         "track.assist_vertical_timeconst": "--assist-vertical-timeconst"}
+"""EvalConfig field -> its flag (``--set`` reaches the others, e.g. ``track.feedforward=true``)."""
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("--motions", required=True,
@@ -9,16 +19,13 @@ def add_arguments(parser) -> None:
                         "'samples/*.npy' stands for the files it matches, sorted")
     parser.add_argument("--identities", required=True, help="comma-separated identity presets/specs "
                         "(use ';' to separate key=value identities)")
-    parser.add_argument("--methods", default="simple,simple-g",
-                        help="simple,simple-g,source,humos[:CKPT] (source: the motion on its own source body)")
+    parser.add_argument("--methods", default=",".join(field_default(EvalConfig, "methods")),
+                        help="simple,simple-g,source,humos[:CKPT] (source: the motion on its own source body; "
+                        "default: %(default)s)")
     parser.add_argument("--out", required=True, help="output folder (resumable)")
-    parser.add_argument("--source-identity", default="adult-male", help="identity of motions that carry none")
-    parser.add_argument("--max-seconds", type=float, default=None, help="truncate motions to this duration")
-    parser.add_argument("--no-sim", action="store_true", help="skip PD tracking")
-    parser.add_argument("--assist-vertical-timeconst", type=float, default=None, metavar="S",
-                        help="assisted tracking: time constant (s) of the assist's vertical axis (default: "
-                             "stiff, as the other axes); a soft one, e.g. 0.2, lets the floor carry the weight")
+    add_flags(parser, EvalConfig, FLAGS, metavars={"track.assist_vertical_timeconst": "S", "max_seconds": "S"})
     parser.add_argument("--shard", default="0/1", help="K/N: evaluate every N-th item starting at K")
+    add_set_argument(parser, EvalConfig, covered=[*FLAGS, "motions", "identities", "methods", "shard"])
     parser.add_argument("--no-report", action="store_true", help="skip report.html")
 
 
@@ -32,10 +39,6 @@ def split_specs(text: str) -> tuple[str, ...]:
 
 def expand_motions(specs: tuple[str, ...]) -> tuple[str, ...]:
     """Motion specs with every file pattern (``*``, ``?``, ``[``) replaced by its sorted matches."""
-    import glob  # noqa: PLC0415
-
-    from humos_sim.errors import InputError  # noqa: PLC0415
-
     out: list[str] = []
     for spec in specs:
         if spec.startswith("deepmimic:") or not any(c in spec for c in "*?["):
@@ -49,8 +52,6 @@ def expand_motions(specs: tuple[str, ...]) -> tuple[str, ...]:
 
 
 def parse_shard(text: str) -> tuple[int, int]:
-    from humos_sim.errors import InputError  # noqa: PLC0415
-
     try:
         k, n = (int(x) for x in text.split("/"))
     except ValueError:
@@ -58,17 +59,21 @@ def parse_shard(text: str) -> tuple[int, int]:
     return k, n
 
 
+def eval_config(args) -> EvalConfig:
+    """The EvalConfig of the flags (``--set`` last)."""
+    base = EvalConfig(motions=expand_motions(split_specs(args.motions)), identities=split_specs(args.identities),
+                      methods=split_specs(args.methods), shard=parse_shard(args.shard))
+    return from_args(base, args, FLAGS, named={name: f"--{name}" for name in ("motions", "identities", "methods",
+                                                                             "shard")})
+
+
 def run(args) -> int:
     from pathlib import Path  # noqa: PLC0415
 
     from eval.report import write_report  # noqa: PLC0415
-    from eval.runner import EvalConfig, run_evaluation  # noqa: PLC0415
+    from eval.runner import run_evaluation  # noqa: PLC0415
 
-    config = EvalConfig(motions=expand_motions(split_specs(args.motions)), identities=split_specs(args.identities),
-                        methods=split_specs(args.methods), source_identity=args.source_identity,
-                        max_seconds=args.max_seconds, simulate=not args.no_sim,
-                        assist_vertical_timeconst=args.assist_vertical_timeconst,
-                        shard=parse_shard(args.shard)).validate()
+    config = eval_config(args)
     run_evaluation(config, args.out)
     print((Path(args.out) / "tables.md").read_text())
     if not args.no_report and config.shard[1] == 1:

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import math
 
+from humos_sim.body.model import RESOLUTIONS
 from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
+from humos_sim.physics.zmp import VARIANTS
 
-VARIANTS = ("standard", "humos")
-RESOLUTIONS = ("full", "low")
 MASS_MODELS = ("vertices", "segments")
 MASS_MODEL_WORDS = {"vertices": "vertex masses", "segments": "segment mass points"}
 
@@ -26,11 +26,11 @@ def add_arguments(parser) -> None:
     )
     add_identity_argument(parser)
     parser.add_argument(
-        "--variant", choices=VARIANTS, default="standard",
+        "--variant", choices=VARIANTS, default=VARIANTS[0],
         help="ZMP formula: the mechanically correct one, or the published HUMOS code's sign",
     )
     parser.add_argument(
-        "--resolution", choices=RESOLUTIONS, default="full",
+        "--resolution", choices=RESOLUTIONS, default=RESOLUTIONS[0],
         help="body mesh: full (13 718 vertices) or low (1 229)",
     )
     parser.add_argument(
@@ -60,8 +60,8 @@ def per_frame_table(metrics) -> dict:
 
 
 def run(args) -> int:
-    from humos_sim.body import Identity, load_body  # noqa: PLC0415
     from eval.metrics import motion_metrics  # noqa: PLC0415
+    from humos_sim.body import Identity, load_body  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
 
     identity = Identity.parse(args.identity)

@@ -18,6 +18,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from humos_sim.commands._common import MOTION_HELP, print_json
+from humos_sim.data import load_motion, preprocess
+from humos_sim.data.bvh import load_bvh
+from humos_sim.data.joints import POSITIONS_FPS, load_positions
+from humos_sim.data.motion import mean_root_speed
+from humos_sim.data.preprocess import frame_heights
+from humos_sim.errors import InputError
 
 
 def add_arguments(parser) -> None:
@@ -64,9 +70,6 @@ INPUT_OPTIONS = {"bvh_map": ("--bvh-map", (".bvh",)), "fit_identity": ("--fit-id
 
 def motion_info(motion, body=None) -> dict:
     """The figures ``motion info`` reports; ``min_foot_height_m`` only with a body."""
-    from humos_sim.data.motion import mean_root_speed  # noqa: PLC0415
-    from humos_sim.data.preprocess import frame_heights  # noqa: PLC0415
-
     info = {
         "frames": motion.num_frames,
         "fps": motion.fps,
@@ -81,8 +84,6 @@ def motion_info(motion, body=None) -> dict:
 
 def convert_motion(motion, fps=None, canonicalize=False, mirror=False):
     """Resample, then mirror, then canonicalise (each optional)."""
-    from humos_sim.data import preprocess  # noqa: PLC0415
-
     if fps is not None:
         motion = preprocess.resample(motion, fps)
     if mirror:
@@ -130,7 +131,8 @@ def run(args) -> int:
         from humos_sim.body import Identity, load_body  # noqa: PLC0415
         from humos_sim.data.bvh import write_bvh  # noqa: PLC0415
 
-        identity = Identity.parse(args.identity) if args.identity else motion.source_identity or Identity.parse("adult-male")
+        identity = (Identity.parse(args.identity) if args.identity
+                    else motion.source_identity or Identity.parse("adult-male"))
         write_bvh(motion, load_body(identity).rest_joints.double().numpy(), out)
     else:
         if args.identity is not None:
@@ -142,9 +144,6 @@ def run(args) -> int:
 
 def _load_input(args):
     """IN as a Motion, once the numeric options are > 0 and the input options fit the kind of IN."""
-    from humos_sim.data import load_motion  # noqa: PLC0415
-    from humos_sim.errors import InputError  # noqa: PLC0415
-
     suffix = Path(str(args.input)).suffix.lower()
     for key, (flag, kinds) in INPUT_OPTIONS.items():
         if getattr(args, key) not in (None, False) and suffix not in kinds:
@@ -155,13 +154,9 @@ def _load_input(args):
         if value is not None and not value > 0:
             raise InputError(f"{flag}: expected a number > 0, got {value}")
     if suffix == ".bvh":
-        from humos_sim.data.bvh import load_bvh  # noqa: PLC0415
-
         return load_bvh(args.input, joint_map=args.bvh_map, scale=args.scale, rest=args.bvh_rest,
                         fit_identity=args.fit_identity)
     if suffix == ".npy":
-        from humos_sim.data.joints import POSITIONS_FPS, load_positions  # noqa: PLC0415
-
         return load_positions(args.input, args.positions_fps or POSITIONS_FPS, args.scale or 1.0,
                               args.positions_up)
     return load_motion(args.input)

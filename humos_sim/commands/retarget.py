@@ -38,10 +38,9 @@ def run(args: argparse.Namespace) -> int:
     import torch  # noqa: PLC0415
 
     from humos_sim.body.identity import Identity  # noqa: PLC0415
+    from humos_sim.commands.sample import check_device, check_output  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.model.inference import load_model, retarget  # noqa: PLC0415
-
-    from humos_sim.commands.sample import check_device, check_output  # noqa: PLC0415
 
     check_output(args.output)
     check_device(args.device)

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import torch
+
 from humos_sim.errors import InputError
 
 
@@ -32,8 +34,6 @@ def check_output(path: Path) -> None:
 
 
 def check_device(device: str) -> None:
-    import torch  # noqa: PLC0415
-
     if device == "cuda" and not torch.cuda.is_available():
         raise InputError("--device cuda: no CUDA device is available")
 

@@ -13,32 +13,41 @@ import re
 
 from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
 from humos_sim.io import atomic_write_bytes
+from humos_sim.options import add_flags, add_set_argument, field_default, from_args, set_field
+from tracking.controller import TrackConfig
+from tracking.rollout import BACKEND_CHOICES
+
+FLAGS = {"assist": "--assist", "feedforward": "--feedforward", "gain_scale": "--gain-scale",
+         "assist_vertical_timeconst": "--assist-vertical-timeconst", "nthread": "--threads"}
+"""TrackConfig field -> its flag; ``--assist-timeconst`` sets assist_solref's time constant and
+``--set`` any field."""
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("motions", nargs="+", metavar="MOTION",
                         help=MOTION_HELP)
     add_identity_argument(parser)
-    parser.add_argument("--assist", action="store_true",
-                        help="pull the pelvis towards the reference root; its force is the residual")
-    parser.add_argument("--feedforward", action="store_true",
-                        help="add inverse-dynamics joint torques of the reference")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--json", action="store_true", help="print the batch summary as JSON")
-    parser.add_argument("--backend", choices=("auto", "mujoco", "warp"), default="auto",
+    parser.add_argument("--backend", choices=BACKEND_CHOICES, default="auto",
                         help="simulation backend (auto: warp when a CUDA device exists, else mujoco)")
-    parser.add_argument("--threads", type=int, default=None, help="rollout threads (default: all cores)")
     parser.add_argument("--cycles", type=int, default=1,
                         help="play looping clips (last frame = first pose) this many times")
-    parser.add_argument("--gain-scale", type=float, default=1.0, help="multiplier of the PD gains")
-    parser.add_argument("--assist-timeconst", type=float, default=0.02,
-                        help="time constant (s) of the root assist spring-damper")
-    parser.add_argument("--assist-vertical-timeconst", type=float, default=None, metavar="S",
-                        help="time constant (s) of the assist's vertical axis (default: --assist-timeconst); "
-                             "a soft one, e.g. 0.2, lets the floor carry the weight")
+    add_flags(parser, TrackConfig, FLAGS, metavars={"assist_vertical_timeconst": "S", "nthread": "N"})
+    parser.add_argument("--assist-timeconst", type=float, default=field_default(TrackConfig, "assist_solref")[0],
+                        metavar="S", help="time constant (s) of the root assist spring-damper (assist_solref's first "
+                        "value; default: %(default)s)")
+    add_set_argument(parser, TrackConfig, covered=[*FLAGS, "assist_solref"])
     parser.add_argument("--video", action="store_true",
                         help="also write NN_<motion>.gif, simulated (left) next to the reference (right), "
                              "at the motion's frame rate; needs offscreen OpenGL (MUJOCO_GL=egl or osmesa)")
+
+
+def track_config(args) -> TrackConfig:
+    """The TrackConfig of the flags (``--set`` last)."""
+    solref = (args.assist_timeconst, *field_default(TrackConfig, "assist_solref")[1:])
+    return from_args(set_field(TrackConfig(), "assist_solref", solref), args, FLAGS,
+                     named={"assist_solref": "--assist-timeconst"})
 
 
 def _stem(index: int, name: str) -> str:
@@ -49,7 +58,6 @@ def _stem(index: int, name: str) -> str:
 
 def run(args) -> int:
     import json  # noqa: PLC0415
-    import os  # noqa: PLC0415
     import sys  # noqa: PLC0415
     from pathlib import Path  # noqa: PLC0415
 
@@ -58,20 +66,14 @@ def run(args) -> int:
     from humos_sim.body import Identity  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.errors import InputError  # noqa: PLC0415
-    from tracking.controller import TrackConfig  # noqa: PLC0415
     from tracking.reference import repeat_cycles  # noqa: PLC0415
     from tracking.rollout import Tracker  # noqa: PLC0415
 
     if args.cycles < 1:
         raise InputError(f"option '--cycles': expected an integer >= 1, got {args.cycles}")
-    if args.video:
-        os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering, set before mujoco loads
     identity = Identity.parse(args.identity)
     motions = [repeat_cycles(load_motion(m), args.cycles) for m in args.motions]
-    config = TrackConfig(assist=args.assist, feedforward=args.feedforward, gain_scale=args.gain_scale,
-                         assist_solref=(args.assist_timeconst, 1.0),
-                         assist_vertical_timeconst=args.assist_vertical_timeconst, nthread=args.threads)
-    tracker = Tracker(config, backend=args.backend)
+    tracker = Tracker(track_config(args), backend=args.backend)
     out = Path(args.out)
     with tqdm(total=len(motions), desc="tracking", unit="motion", disable=None) as bar:
         results = tracker.track([(m, identity) for m in motions], progress=bar.update)

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+from PIL import Image, ImageSequence
 
 from humos_sim import cli
 from tracking.result import TrackResult
@@ -28,8 +29,6 @@ def test_track_json_and_files(tmp_path, capsys, adult_male_body):
 
 
 def _gif_frames(path) -> tuple[list, int]:
-    from PIL import Image, ImageSequence  # noqa: PLC0415
-
     with Image.open(path) as gif:
         return [np.asarray(f.convert("RGB"), dtype=float) for f in ImageSequence.Iterator(gif)], gif.info["duration"]
 

@@ -16,28 +16,28 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 from humos_sim.errors import InputError
+from humos_sim.model.config import ALIASES, HumosConfig, get_config
+from humos_sim.options import add_flags, add_set_argument, from_args
+from humos_sim.train.loop import RunOptions
+
+FLAGS = {"steps": "--steps", "device": "--device", "resume": "--resume", "seed": "--seed",
+         "deterministic": "--deterministic", "progress": "--no-progress"}
+"""RunOptions field -> its flag (the config's fields: ``--config`` modifiers and ``--set``)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=None,
                         help="preset NAME[,KEY=VALUE...] or a config .json (default: cycle+physics+dyn, "
                              "or the run's config.json with --resume); see --list-configs")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config field (section.field or an alias: zmp, mesh, lr, batch, "
-                             "frames, steps); repeatable")
+    add_set_argument(parser, HumosConfig, covered=["name"], aliases=ALIASES)
     parser.add_argument("--out", type=Path, help="run directory (checkpoints, model.pt, metrics.csv)")
-    parser.add_argument("--steps", type=int, default=None, help="total optimisation steps of the run")
-    parser.add_argument("--device", default="auto", choices=("auto", "cuda", "cpu"))
-    parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--deterministic", action="store_true",
-                        help="deterministic kernels (bit-exact resume on the CPU)")
+    add_flags(parser, RunOptions, FLAGS)
     parser.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
                         help="stop with a checkpoint after this many minutes (resume later)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     parser.add_argument("--prepare-only", action="store_true",
                         help="build the training clips and the target bodies (filling the body cache, "
@@ -46,8 +46,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _resolve_config(args):
-    from humos_sim.model.config import HumosConfig, get_config  # noqa: PLC0415
-
     run_config = None if args.out is None else Path(args.out) / "config.json"
     if args.config is None and args.resume and run_config is not None and run_config.is_file():
         try:
@@ -73,26 +71,20 @@ def run(args: argparse.Namespace) -> int:
     if args.print_config:
         print(describe(config))
         return 0
-    if args.steps is not None and args.steps < 1:
-        raise InputError(f"--steps: expected a positive number, got {args.steps}")
-    if args.time_limit is not None and args.time_limit <= 0:
-        raise InputError(f"--time-limit: expected a positive number of minutes, got {args.time_limit}")
+    base = RunOptions(out_dir=Path(args.out or "."),
+                      time_limit_s=None if args.time_limit is None else 60.0 * args.time_limit)
+    options = from_args(base, args, FLAGS, named={"time_limit_s": "--time-limit"})
 
     import logging  # noqa: PLC0415
 
-    from humos_sim.train.loop import RunOptions, prepare, train  # noqa: PLC0415
+    from humos_sim.train.loop import prepare, train  # noqa: PLC0415
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if args.prepare_only:
-        print(prepare(config, seed=args.seed))
+        print(prepare(config, seed=options.seed))
         return 0
     if args.out is None:
         raise InputError("--out: a run directory is required")
-    options = RunOptions(
-        out_dir=Path(args.out), steps=args.steps, device=args.device, resume=args.resume, seed=args.seed,
-        deterministic=args.deterministic, progress=not args.no_progress,
-        time_limit_s=None if args.time_limit is None else 60.0 * args.time_limit,
-    )
     result = train(config, options)
     if result.model_file is not None and _is_main_process():
         print(f"step {result.step}: checkpoint {result.checkpoint}, model {result.model_file}")
@@ -100,6 +92,4 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _is_main_process() -> bool:
-    import os  # noqa: PLC0415
-
     return os.environ.get("RANK", "0") == "0"

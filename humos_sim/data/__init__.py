@@ -13,9 +13,6 @@ on numpy arrays and torch tensors alike; see ``humos_sim.data.features``.
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from humos_sim.data import amass, bvh, deepmimic, joints
 from humos_sim.data.features import (
     FEATURE_DIM,
     ClipDataset,
@@ -26,14 +23,13 @@ from humos_sim.data.features import (
     features_to_motion,
     motion_to_features,
 )
+from humos_sim.data.load import load_motion
 from humos_sim.data.motion import (
     Motion,
     forward_kinematics,
-    from_npz_arrays,
     global_rotations,
     local_rotations,
     mean_root_speed,
-    read_npz,
 )
 from humos_sim.data.preprocess import (
     canonicalize,
@@ -45,7 +41,6 @@ from humos_sim.data.preprocess import (
     resample,
     split_clips,
 )
-from humos_sim.errors import InputError
 
 __all__ = [
     "Motion", "load_motion", "forward_kinematics", "global_rotations", "local_rotations",
@@ -53,38 +48,3 @@ __all__ = [
     "pad_to_length", "resample", "split_clips", "encode", "decode", "motion_to_features",
     "features_to_motion", "FeatureStats", "ClipDataset", "build_clip_dataset", "FEATURE_DIM",
 ]
-
-
-def load_motion(spec) -> Motion:
-    """A Motion from ``deepmimic:<clip>``, an ``.npz`` (ours or AMASS), a DeepMimic ``.txt``,
-    or a Motion (returned as is). Bad input raises ``InputError``."""
-    if isinstance(spec, Motion):
-        return spec
-    text = str(spec)
-    if text.startswith(deepmimic.PREFIX):
-        return deepmimic.load_deepmimic(text)
-    path = Path(text)
-    if path.suffix == ".npz":
-        return _load_npz(path)
-    if path.suffix == ".txt" and path.is_file():
-        return deepmimic.load_deepmimic(path)
-    if path.suffix.lower() == ".bvh":
-        return bvh.load_bvh(path)
-    if path.suffix.lower() == ".npy":
-        return joints.load_positions(path)
-    raise InputError(
-        f"motion {text!r}: expected deepmimic:<clip> (one of {', '.join(deepmimic.CLIPS)}), "
-        "a .npz file (humos-sim or AMASS), a DeepMimic .txt clip, a .bvh file or a .npy of joint positions"
-    )
-
-
-def _load_npz(path: Path) -> Motion:
-    arrays = read_npz(path)
-    if "format" in arrays:
-        return from_npz_arrays(arrays, str(path))
-    if amass.is_amass(arrays):
-        return amass.load_amass(path)
-    raise InputError(
-        f"motion file {str(path)!r}: neither a humos-sim motion (field 'format') nor AMASS "
-        f"(fields {list(amass.REQUIRED_KEYS)}); found fields {sorted(arrays)}"
-    )

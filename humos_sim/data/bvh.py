@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from humos_sim.body.fit import fit_anny_identity
 from humos_sim.data.motion import Motion, local_rotations
 from humos_sim.data.rotations import shortest_rotation, snap_to_axis
 from humos_sim.errors import InputError
@@ -72,7 +73,8 @@ _UNREAL_SIDE = {"hip": "thigh", "knee": "calf", "ankle": "foot", "foot": "ball",
 JOINT_MAPS: dict[str, dict[str, str | None]] = {
     "humos-sim": {name: name for name in JOINT_NAMES},
     "smpl": dict(zip(JOINT_NAMES, _SMPL_NAMES)),
-    "unreal": {**_UNREAL_TRUNK, **{f"{s}_{ours}": f"{theirs}_{s}" for ours, theirs in _UNREAL_SIDE.items() for s in "lr"}},
+    "unreal": {**_UNREAL_TRUNK,
+               **{f"{s}_{ours}": f"{theirs}_{s}" for ours, theirs in _UNREAL_SIDE.items() for s in "lr"}},
     "cmu": {**_LIMBS_CMU, "spine1": "LowerBack", "spine2": "Spine", "spine3": "Spine1"},
     "mixamo": {**_LIMBS_CMU, "spine1": "Spine", "spine2": "Spine1", "spine3": "Spine2"},
     "biovision": {
@@ -152,7 +154,8 @@ class _Tokens:
 
     def next(self, expected: str = "") -> str:
         if self.pos >= len(self.items):
-            raise InputError(f"BVH {self.source}: unexpected end of file" + (f", expected {expected}" if expected else ""))
+            raise InputError(f"BVH {self.source}: unexpected end of file"
+                             + (f", expected {expected}" if expected else ""))
         tok = self.items[self.pos][0]
         self.pos += 1
         if expected and tok != expected:
@@ -316,7 +319,8 @@ def resolve_map(skeleton: BvhSkeleton, joint_map: str | dict | None = None) -> d
         raise InputError(f"joint_map: unknown SMPL joint {unknown[0]!r}; expected keys among {', '.join(JOINT_NAMES)}")
     missing = [j for j in REQUIRED_JOINTS if joint_map.get(j) is None]
     if missing:
-        raise InputError(f"joint_map: SMPL joint {missing[0]!r} needs a file joint (required: {', '.join(REQUIRED_JOINTS)})")
+        raise InputError(f"joint_map: SMPL joint {missing[0]!r} needs a file joint "
+                         f"(required: {', '.join(REQUIRED_JOINTS)})")
     out = {}
     for smpl, name in joint_map.items():
         if name is None:
@@ -489,8 +493,6 @@ def load_bvh(path: str | Path, joint_map: str | dict | Path | None = None, scale
         joint_map = _read_map(Path(joint_map))
     motion = bvh_to_motion(clip, joint_map, scale, rest, name=Path(path).stem)
     if fit_identity:
-        from humos_sim.body.fit import fit_anny_identity  # noqa: PLC0415
-
         identity, _ = fit_anny_identity(smpl_rest_joints(clip, joint_map, scale, rest), name=f"{Path(path).stem}-fit")
         motion = motion.replace(source_identity=identity)
     return motion
@@ -500,7 +502,8 @@ def _read_map(path: Path) -> dict:
     try:
         data = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"joint_map {str(path)!r}: expected a JSON object {{smpl_joint: file_joint_name}}: {exc}") from None
+        raise InputError(f"joint_map {str(path)!r}: expected a JSON object {{smpl_joint: file_joint_name}}: "
+                         f"{exc}") from None
     if not isinstance(data, dict):
         raise InputError(f"joint_map {str(path)!r}: expected a JSON object {{smpl_joint: file_joint_name}}")
     return data

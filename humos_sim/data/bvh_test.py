@@ -179,7 +179,8 @@ def test_joint_maps_and_bad_maps(walk):
         bvh.bvh_to_motion(clip, scale=-1.0)
 
 
-HEADER = "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+HEADER = ("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n"
+          "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n")
 
 
 @pytest.mark.parametrize("text, message", [
@@ -210,7 +211,8 @@ def test_cli_converts_to_and_from_bvh(walk, tmp_path, capsys, adult_male_body):
     capsys.readouterr()
     assert cli.main(["motion", "info", str(out), "--json"]) == 0
     read = json.loads(capsys.readouterr().out)["bvh"]
-    assert (read["naming"], read["up_axis"], read["left_axis"], read["metres_per_unit"]) == ("humos-sim", "+y", "+x", 0.01)
+    assert (read["naming"], read["up_axis"], read["left_axis"], read["metres_per_unit"]) == (
+        "humos-sim", "+y", "+x", 0.01)
     assert read["aligned"] == read["missing"] == read["ignored"] == []
     assert cli.main(["motion", "convert", "deepmimic:walk", str(tmp_path / "x.npz"), "--scale", "0.01"]) == 2
     assert "--scale: only for a .bvh or .npy IN" in capsys.readouterr().err

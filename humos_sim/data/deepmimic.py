@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from humos_sim.body.identity import Identity
 from humos_sim.data.motion import Motion
 from humos_sim.data.preprocess import SkeletonBody, interpolate, skeleton_body
 from humos_sim.data.rotations import quaternion_to_matrix, rot_x, rot_y, rotation_power
@@ -125,8 +126,6 @@ SOURCE_PHENOTYPES = dict(gender=0.75, age=0.6667, muscle=0.5, weight=0.5, height
 
 def source_identity():
     """The fitted anny identity every DeepMimic clip carries as its source identity."""
-    from humos_sim.body.identity import Identity  # noqa: PLC0415
-
     return Identity.anny(name="deepmimic-fit", **SOURCE_PHENOTYPES)
 
 

@@ -15,17 +15,16 @@ import dataclasses
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
+import torch
 
+from humos_sim.data import preprocess
+from humos_sim.data.load import load_motion
 from humos_sim.data.motion import Motion, global_rotations, local_rotations, write_atomic
 from humos_sim.data.rotations import array_module, matrix_to_rotation_6d, rotation_6d_to_matrix
 from humos_sim.errors import InputError
 from humos_sim.skeleton import NUM_JOINTS
-
-if TYPE_CHECKING:
-    import torch
 
 ROOT_DIM = 3
 ROT_DIM = 6
@@ -184,10 +183,6 @@ def build_clip_dataset(motions, frames: int = 200, fps: float = 20.0, mirror: bo
     windows of ``frames`` (seed §4.1: T = 200 at 20 fps), padding the last by repeating its
     final frame; canonicalise each window to its first frame; add mirrored copies.
     """
-    import torch
-
-    from humos_sim.data import load_motion, preprocess
-
     dtype = torch.float32 if dtype is None else dtype
     clips, names, identities = [], [], []
     for item in motions:

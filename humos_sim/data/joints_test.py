@@ -2,13 +2,17 @@
 back onto the same joints, in any up axis and unit, and bones keep their directions on another
 skeleton."""
 
+import json
+
 import numpy as np
 import pytest
 
+from eval.metrics import motion_metrics
 from humos_sim import cli
 from humos_sim.data import joints, load_motion
 from humos_sim.data.deepmimic import rest_skeleton
 from humos_sim.data.motion import Motion
+from humos_sim.data.preprocess import ground
 from humos_sim.data.rotations import rot_x
 from humos_sim.errors import InputError
 from humos_sim.skeleton import JOINT_INDEX, PARENTS, TPOSE_JOINTS
@@ -56,7 +60,8 @@ def test_bones_keep_their_directions_on_another_skeleton():
         seen = x[:, j] - x[:, p]
         if p < 0 or np.linalg.norm(seen, axis=-1).min() < 1e-6:
             continue  # the root; DeepMimic's spine joints coincide
-        cos = (seen * (y[:, j] - y[:, p])).sum(-1) / np.linalg.norm(seen, axis=-1) / np.linalg.norm(y[:, j] - y[:, p], axis=-1)
+        bone = y[:, j] - y[:, p]
+        cos = (seen * bone).sum(-1) / np.linalg.norm(seen, axis=-1) / np.linalg.norm(bone, axis=-1)
         # single-child bones exactly; the hips (two-vector pelvis fit) within anny's 5 degrees
         limit = np.cos(np.deg2rad(6.0)) if p == 0 else 1.0 - 1e-9
         assert cos.min() > limit, (j, cos.min())
@@ -107,11 +112,6 @@ def test_positions_files_and_bad_input(tmp_path, capsys):
 def test_metrics_of_positions_match_the_motion_they_came_from(tmp_path, capsys, adult_male_body):
     """The kinematic metrics of a walk given as joint positions (the mesh's limb twist is lost)
     are the walk's own, to ~1 mm of float and the same stable frames."""
-    import json  # noqa: PLC0415
-
-    from eval.metrics import motion_metrics  # noqa: PLC0415
-    from humos_sim.data.preprocess import ground  # noqa: PLC0415
-
     rest = adult_male_body.rest_joints.double().numpy()
     walk = ground(load_motion("deepmimic:walk"), adult_male_body)
     path = tmp_path / "walk.npy"

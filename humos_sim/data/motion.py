@@ -8,7 +8,8 @@ identity is the SMPL rest T-pose (Z up, facing -Y, left side +X; docs/CONTRACTS.
 File format (``docs/motion.md``): a ``np.savez_compressed`` archive (lossless) with keys
 ``format`` (= ``FORMAT``), ``version`` (= ``VERSION``), ``root_translation`` (T, 3) float64,
 ``rotations`` (T, 22, 3, 3) float64, ``fps`` () float64, ``name`` () str, ``joint_names``
-(22,) str and ``source_identity`` () str (``Identity.to_dict()`` as JSON, "" when unknown). Loading needs no pickle; the round trip is bit-exact.
+(22,) str and ``source_identity`` () str (``Identity.to_dict()`` as JSON, "" when unknown).
+Loading needs no pickle; the round trip is bit-exact.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 from humos_sim.body.identity import Identity
 from humos_sim.data.rotations import ROTATION_TOL, array_module, rotation_errors
 from humos_sim.errors import InputError
+from humos_sim.io import atomic_write
 from humos_sim.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS
 
 FORMAT = "humos-sim-motion"
@@ -189,8 +191,6 @@ def read_npz(path) -> dict[str, np.ndarray]:
 
 def write_atomic(path: Path, write) -> None:
     """Call ``write(file)`` on a temporary file beside ``path``, then rename it into place."""
-    from humos_sim.io import atomic_write  # noqa: PLC0415
-
     atomic_write(path, write)
 
 

@@ -13,6 +13,7 @@ import dataclasses
 import logging
 
 import numpy as np
+import torch
 
 from humos_sim.constants import LEARNING_FPS
 from humos_sim.data.motion import Motion, forward_kinematics, global_rotations
@@ -240,7 +241,6 @@ def frame_heights(motion: Motion, body, chunk: int = POSE_CHUNK) -> tuple[np.nda
 def _pose(body, root: np.ndarray, rot: np.ndarray):
     if isinstance(body, SkeletonBody):
         return body.pose(root, rot)
-    import torch
 
     ref = body.rest_joints
     dtype, device = (ref.dtype, ref.device) if isinstance(ref, torch.Tensor) else (torch.float64, "cpu")

@@ -2,6 +2,7 @@ import logging
 
 import numpy as np
 import pytest
+import torch
 from scipy.spatial.transform import Rotation
 
 from humos_sim.data import deepmimic as dm
@@ -10,8 +11,8 @@ from humos_sim.data import preprocess as pp
 from humos_sim.data.motion import Motion, forward_kinematics
 from humos_sim.data.rotations import is_rotation, rot_z
 from humos_sim.errors import InputError
-from humos_sim.skeleton import JOINT_INDEX as J
 from humos_sim.skeleton import FOOT_JOINTS, MIRROR, NUM_JOINTS
+from humos_sim.skeleton import JOINT_INDEX as J
 
 # 60-fps frames around the DeepMimic walk's splice: rows 18 -> 19 of the clip jump in every
 # joint (the second half-cycle is the mirrored first half; the left shoulder turns 0.5 rad
@@ -206,8 +207,6 @@ def test_walk_feet_touch_ground_in_every_stance_on_deepmimics_body():
 
 
 def test_walk_feet_touch_ground_in_every_stance_on_the_adult_body(adult_male_body):
-    import torch
-
     body = adult_male_body
     walk = pp.ground(load_motion("deepmimic:walk"), body)
     with torch.no_grad():

@@ -11,6 +11,7 @@ autograd and device); the others are numpy only (data preprocessing runs on the 
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from humos_sim.errors import InputError
 
@@ -25,7 +26,6 @@ def array_module(x):
     """The array module ``x`` belongs to: numpy, or torch for a tensor."""
     if isinstance(x, np.ndarray) or np.isscalar(x):
         return np
-    import torch
 
     return torch
 

@@ -5,9 +5,15 @@ import pytest
 
 from humos_sim.errors import InputError
 from humos_sim.model.config import (
-    PRESETS, SECTIONS, ConfigError, HumosConfig, describe, get_config,
+    PRESETS,
+    SECTIONS,
+    ConfigError,
+    HumosConfig,
+    describe,
+    get_config,
 )
 from humos_sim.model.cvae import HumosCVAE, parameter_count
+from humos_sim.options import field_docs
 
 
 def test_every_preset_validates_and_round_trips():
@@ -68,13 +74,22 @@ def test_config_json_file(tmp_path):
 
 
 def test_every_field_is_documented():
-    for section in SECTIONS.values():
+    for section in (HumosConfig, *SECTIONS.values()):
+        docs = field_docs(section)
         for f in dataclasses.fields(section):
-            assert f.metadata.get("doc"), f"{section.__name__}.{f.name} has no doc"
-    assert "model.latent_dim" in describe(get_config("tiny"))
+            assert docs.get(f.name), f"{section.__name__}.{f.name} has no doc"
+    text = describe(get_config("tiny"))
+    assert "model.latent_dim = 32    # Latent size d" in text and "loss.zmp = 'standard'" in text
+
+
+def test_configs_are_frozen_and_presets_do_not_share_state():
+    cfg = get_config("tiny")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.model.latent_dim = 8  # type: ignore[misc]
+    assert get_config("published").model.latent_dim == 256 and cfg.model.latent_dim == 32
 
 
 def test_demo_small_fits_the_repository_limit():
-    # issue 8 item 6: the shipped checkpoint must stay <= 20 MB (float32 weights).
+    # the shipped checkpoint must stay <= 20 MB of float32 weights (README, demo checkpoint)
     n = parameter_count(HumosCVAE(get_config("demo-small").model))
     assert n * 4 < 20e6

@@ -164,7 +164,8 @@ class HumosCVAE(nn.Module):
         if z.ndim != 2 or z.shape[-1] != self.config.latent_dim:
             raise ValueError(f"z: expected [B, {self.config.latent_dim}], got {tuple(z.shape)}")
         if identity.shape != (z.shape[0], self.config.identity_dim):
-            raise ValueError(f"identity: expected [{z.shape[0]}, {self.config.identity_dim}], got {tuple(identity.shape)}")
+            raise ValueError(f"identity: expected [{z.shape[0]}, {self.config.identity_dim}], "
+                             f"got {tuple(identity.shape)}")
         out = self.decoder(z, self.identity_projection(identity.float()), int(frames))
         return self._denormalize(out)
 

@@ -19,10 +19,14 @@ import torch
 
 import humos_sim
 from humos_sim.body.identity import Identity
+from humos_sim.data.features import features_to_motion, motion_to_features
 from humos_sim.data.motion import Motion
+from humos_sim.data.preprocess import canonicalize, heading_angle, pad_to_length, resample
+from humos_sim.data.rotations import matrix_slerp, rot_z
 from humos_sim.errors import InputError
 from humos_sim.model.config import HumosConfig
 from humos_sim.model.cvae import HumosCVAE
+from humos_sim.model.weights import read_model_file
 
 DEMO_MODEL_FILE = Path(humos_sim.__file__).parent / "assets" / "humos-demo-small.pt"
 """Where the shipped demo model lives (``demo-small`` config; issue 8 item 6)."""
@@ -39,8 +43,6 @@ def load_model(path: str | os.PathLike | None = None, device: str | torch.device
     """(model in eval mode, its HumosConfig, training step) from a run's weights-only ``model.pt``
     (not a training checkpoint); ``None`` loads :func:`default_model_file`. Bad files raise
     ``InputError``."""
-    from humos_sim.train.checkpoint import read_model_file  # noqa: PLC0415
-
     path = Path(path) if path is not None else default_model_file()
     if not path.is_file():
         hint = ("" if path != DEMO_MODEL_FILE else
@@ -68,9 +70,6 @@ def identity_tensor(identity: Identity, config: HumosConfig, device) -> torch.Te
 
 def _window_transform(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     """(turn, offset) that canonicalisation applies: root' = (root - offset) turn^T."""
-    from humos_sim.data.preprocess import heading_angle  # noqa: PLC0415
-    from humos_sim.data.rotations import rot_z  # noqa: PLC0415
-
     turn = rot_z(-heading_angle(motion.rotations[0, 0]))
     offset = np.array([motion.root_translation[0, 0], motion.root_translation[0, 1], 0.0])
     return turn, offset
@@ -90,8 +89,6 @@ def _blend_into(roots: np.ndarray, rots: np.ndarray, start: int, done: int, root
                 rot: np.ndarray) -> None:
     """Write a window's frames from ``start`` on; frames ``start..done-1`` were written by the
     previous window and are cross-faded (linear root, geodesic rotations) from it to this one."""
-    from humos_sim.data.rotations import matrix_slerp  # noqa: PLC0415
-
     shared = done - start
     if shared > 0:
         t = np.arange(1, shared + 1) / (shared + 1)
@@ -112,9 +109,6 @@ def retarget(model: HumosCVAE, config: HumosConfig, motion: Motion, target: Iden
     consecutive windows share ``overlap`` frames (default: a quarter of the window), over
     which the output cross-fades from one window's decode to the next, so there is no seam.
     """
-    from humos_sim.data.features import features_to_motion, motion_to_features  # noqa: PLC0415
-    from humos_sim.data.preprocess import canonicalize, pad_to_length, resample  # noqa: PLC0415
-
     device = next(model.parameters()).device
     source = source or motion.source_identity or Identity.preset(DEFAULT_SOURCE_PRESET)
     ident_a = identity_tensor(source, config, device)
@@ -153,8 +147,6 @@ def retarget(model: HumosCVAE, config: HumosConfig, motion: Motion, target: Iden
 def sample(model: HumosCVAE, config: HumosConfig, identity: Identity, frames: int | None = None,
            *, seed: int = 0, count: int = 1) -> list[Motion]:
     """``count`` motions of ``identity`` decoded from z ~ N(0, I) (seed §3.5)."""
-    from humos_sim.data.features import features_to_motion  # noqa: PLC0415
-
     frames = int(frames or config.data.clip_frames)
     if frames < 2:
         raise InputError(f"field 'frames': expected at least 2, got {frames}")

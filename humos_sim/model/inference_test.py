@@ -10,7 +10,8 @@ from humos_sim.errors import InputError
 from humos_sim.model.config import get_config
 from humos_sim.model.cvae import HumosCVAE, LatentDistribution
 from humos_sim.model.inference import identity_tensor, load_model, retarget, sample, window_starts
-from humos_sim.train.checkpoint import atomic_save, model_payload
+from humos_sim.model.weights import model_payload
+from humos_sim.train.checkpoint import atomic_save
 from humos_sim.train.synthetic import synthetic_motions
 
 

@@ -4,7 +4,7 @@ torch throughout, batched over leading dimensions, float32/float64, CPU and CUDA
 See docs/CONTRACTS.md (humos_sim.physics) and DESIGN.md (Physics terms).
 """
 
-from humos_sim.physics.cop import center_of_pressure, pressure_weights
+from humos_sim.physics.cop import center_of_pressure
 from humos_sim.physics.losses import (
     dynamic_stability,
     float_loss,
@@ -13,6 +13,7 @@ from humos_sim.physics.losses import (
     physics_losses,
     slide,
 )
+from humos_sim.physics.pressure import pressure_weights
 from humos_sim.physics.zmp import ZMPResult, center_of_mass, zmp
 
 __all__ = [

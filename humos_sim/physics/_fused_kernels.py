@@ -2,7 +2,7 @@
 
 Both kernels take the vertices as ``[R, V, 3]`` float32, contiguous, one program per row
 (frame), looping over the row's vertices in blocks of ``BLOCK_V``. Per vertex i of a row,
-with h_i = z_i and the HUMOS pressure weight of :func:`humos_sim.physics.cop.pressure_weights`
+with h_i = z_i and the HUMOS pressure weight of :func:`humos_sim.physics.pressure.pressure_weights`
 
     w(h) = exp(-COP_W h+) + COP_K h-,      h+ = max(h, 0), h- = max(-h, 0),
 

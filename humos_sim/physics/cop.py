@@ -1,62 +1,17 @@
-"""Estimated centre of pressure of a mesh on the ground plane (seed §3.4, HUMOS code).
+"""Estimated centre of pressure of a mesh on the ground plane (HUMOS §3.4, HUMOS code).
 
-Each vertex at height h above the ground z = 0 gets a pressure weight
-
-    w(h) = exp(-COP_W h)   for h >= 0   (vertices near the ground press most)
-    w(h) = 1 - COP_K h     for h < 0    (penetrating vertices press more, linearly)
-
-and the CoP is the weighted mean of the vertices' ground-plane (x, y). A frame has no
-support when max w < COP_SUPPORT_MIN, i.e. the lowest vertex is above SUPPORT_HEIGHT
-(~25 cm, seed §3.4); the dynamic-stability term is off there.
+The CoP is the mean of the vertices' ground-plane (x, y) weighted by the HUMOS pressure
+weights (:mod:`humos_sim.physics.pressure`); a frame without support (lowest vertex above
+SUPPORT_HEIGHT, ~25 cm) has none, and the dynamic-stability term is off there. On float32
+CUDA tensors the fused Triton kernels (:mod:`humos_sim.physics.fused`) compute the same.
 """
 
 from __future__ import annotations
 
-import math
-
 import torch
 
-COP_W = 30.0  # 1/m, HUMOS code (DESIGN.md): decay of the weight above the ground
-COP_K = 100.0  # 1/m, HUMOS code (DESIGN.md; IPMAN's cop_k): growth of the weight below ground
-COP_SUPPORT_MIN = 5e-4  # HUMOS code (DESIGN.md): no support when the largest weight is below this
-SUPPORT_HEIGHT = math.log(1.0 / COP_SUPPORT_MIN) / COP_W  # = 0.2534 m, seed §3.4 "> 25 cm"
-
-
-def pressure_weights(heights: torch.Tensor) -> torch.Tensor:
-    """HUMOS per-vertex pressure weights for heights above the ground (any shape, m).
-
-    Written as exp(-COP_W h+) + COP_K h- with h+ = max(h, 0), h- = max(-h, 0): equal to
-    the two-branch definition, continuous at h = 0, and free of the overflow (and NaN
-    gradients) that exp(-COP_W h) would give far below the ground.
-    """
-    above = heights.clamp(min=0.0)
-    below = (-heights).clamp(min=0.0)
-    return torch.exp(-COP_W * above) + COP_K * below
-
-
-def support_mask(lowest: torch.Tensor) -> torch.Tensor:
-    """Ground support from the lowest vertex height per frame: max w >= COP_SUPPORT_MIN.
-
-    The weight decreases with height, so the largest weight is the lowest vertex's.
-    """
-    return pressure_weights(lowest) >= COP_SUPPORT_MIN
-
-
-def weighted_ground_mean(
-    vertices: torch.Tensor, weights: torch.Tensor, supported: torch.Tensor
-) -> torch.Tensor:
-    """Weighted mean ground-plane position ``[..., T, 2]`` of ``vertices [..., T, V, 3]``.
-
-    Unsupported frames divide by 1 instead of their (vanishing) total weight.
-    """
-    moment = torch.einsum("...vk,...v->...k", vertices, weights)[..., :2]
-    return divide_supported(moment, weights.sum(-1), supported)
-
-
-def divide_supported(moment: torch.Tensor, total: torch.Tensor, supported: torch.Tensor) -> torch.Tensor:
-    """``moment [..., 2] / total [...]`` on supported frames, ``moment / 1`` elsewhere."""
-    safe = torch.where(supported, total, torch.ones_like(total))
-    return moment / safe[..., None]
+from humos_sim.physics import fused as fused_path
+from humos_sim.physics.pressure import pressure_weights, support_mask, weighted_ground_mean
 
 
 def ground_terms(
@@ -74,8 +29,6 @@ def ground_terms(
         ``(lowest [..., T], cop [..., T, 2], supported [..., T] bool)``; ``cop`` is finite but
         meaningless where unsupported.
     """
-    from humos_sim.physics import fused as fused_path  # noqa: PLC0415 (fused.py imports cop.py)
-
     if fused_path.use_fused(vertices, fused):
         return fused_path.lowest_and_cop(vertices)
     heights = vertices[..., 2]

@@ -7,14 +7,8 @@ import math
 import pytest
 import torch
 
-from humos_sim.physics.cop import (
-    COP_K,
-    COP_SUPPORT_MIN,
-    COP_W,
-    SUPPORT_HEIGHT,
-    center_of_pressure,
-    pressure_weights,
-)
+from humos_sim.physics.cop import center_of_pressure
+from humos_sim.physics.pressure import COP_K, COP_SUPPORT_MIN, COP_W, SUPPORT_HEIGHT, pressure_weights
 
 
 def test_weights_follow_both_branches():

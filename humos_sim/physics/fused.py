@@ -36,7 +36,7 @@ from functools import cache
 
 import torch
 
-from humos_sim.physics.cop import COP_K, COP_W, divide_supported, support_mask
+from humos_sim.physics.pressure import COP_K, COP_W, divide_supported, support_mask
 
 # Launch configuration: vertices per block of the per-row loop (a power of two, as Triton
 # blocks must be) and warps per program. Ours, the fastest of a sweep on an H100 (triton 3.6,
@@ -69,7 +69,7 @@ def use_fused(vertices: torch.Tensor, fused: bool | None = None) -> bool:
                          schema="(Tensor vertices) -> (Tensor, Tensor, Tensor)")
 def ground_moments(vertices: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``[R, V, 3]`` float32 vertices -> ``(lowest [R], argmin [R] int32, moments [R, 3])``,
-    moments = ``(sum w, sum w x, sum w y)`` of the HUMOS pressure weights w(z) (cop.py)."""
+    moments = ``(sum w, sum w x, sum w y)`` of the HUMOS pressure weights w(z) (pressure.py)."""
     from humos_sim.physics import _fused_kernels as kernels  # noqa: PLC0415 (needs triton)
 
     rows, count, _ = vertices.shape

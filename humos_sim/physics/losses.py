@@ -24,7 +24,8 @@ from __future__ import annotations
 import torch
 
 from humos_sim.constants import GRAVITY
-from humos_sim.physics.cop import SUPPORT_HEIGHT, ground_terms
+from humos_sim.physics.cop import ground_terms
+from humos_sim.physics.pressure import SUPPORT_HEIGHT
 from humos_sim.physics.zmp import zmp
 from humos_sim.skeleton import FOOT_JOINTS
 

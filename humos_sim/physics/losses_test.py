@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from humos_sim.physics.cop import SUPPORT_HEIGHT, center_of_pressure
+from humos_sim.physics.cop import center_of_pressure
 from humos_sim.physics.losses import (
     FOOT_CONTACT_HEIGHT,
     GM_SCALE,
@@ -16,6 +16,7 @@ from humos_sim.physics.losses import (
     physics_losses,
     slide,
 )
+from humos_sim.physics.pressure import SUPPORT_HEIGHT
 from humos_sim.physics.zmp import zmp
 from humos_sim.skeleton import FOOT_JOINTS, NUM_JOINTS
 

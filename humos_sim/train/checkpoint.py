@@ -1,4 +1,4 @@
-"""Atomic checkpoints of a training run and the weights-only model file.
+"""Atomic checkpoints of a training run (the weights-only model file: humos_sim.model.weights).
 
 A run directory holds ``ckpt-<step>.pt`` (full training state: model, optimizer, scheduler,
 step, RNG states of torch/CUDA/numpy/python, data order, config) and ``model.pt`` (config +
@@ -10,7 +10,6 @@ never a torn one.
 
 from __future__ import annotations
 
-import pickle
 import random
 import re
 from pathlib import Path
@@ -18,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from humos_sim.io import atomic_write
+from humos_sim.model.weights import CHECKPOINT_FORMAT
+
 CHECKPOINT_RE = re.compile(r"^ckpt-(\d{8})\.pt$")
-MODEL_FILE = "model.pt"
-FORMAT = "humos-sim/checkpoint/1"
-MODEL_FORMAT = "humos-sim/model/1"
 
 
 def checkpoint_path(run_dir: Path | str, step: int) -> Path:
@@ -30,8 +29,6 @@ def checkpoint_path(run_dir: Path | str, step: int) -> Path:
 
 def atomic_save(obj, path: Path | str) -> None:
     """``torch.save`` through :func:`humos_sim.io.atomic_write` (temp file, fsync, rename)."""
-    from humos_sim.io import atomic_write  # noqa: PLC0415
-
     atomic_write(path, lambda f: torch.save(obj, f))
 
 
@@ -87,31 +84,6 @@ def load_checkpoint(path: Path | str, map_location="cpu") -> dict:
     """A training checkpoint (``weights_only=False``: it holds RNG states and numpy arrays —
     load only checkpoints you wrote or trust)."""
     data = torch.load(path, map_location=map_location, weights_only=False)
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path}: not a humos-sim training checkpoint")
     return data
-
-
-def model_payload(config_dict: dict, model_state: dict, step: int) -> dict:
-    """The weights-only model file's content (float32 tensors on the CPU)."""
-    state = {k: v.detach().to("cpu") for k, v in model_state.items()}
-    return {"format": MODEL_FORMAT, "config": config_dict, "model": state, "step": step}
-
-
-def read_model_file(path: Path | str, trusted: bool = False) -> dict:
-    """``model.pt`` or a training checkpoint -> {"config", "model", "step"}.
-
-    Loaded with ``weights_only=True`` (model files hold only tensors and plain types), so a
-    foreign file cannot run code. A training checkpoint (its RNG states are not plain tensors)
-    needs the full unpickler and is read only when ``trusted`` (e.g. one's own run directory)."""
-    path = Path(path)
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError:
-        if not trusted:
-            raise ValueError(f"{path}: not a weights-only model file (pass the run's model.pt, "
-                             "not a training checkpoint)") from None
-        data = torch.load(path, map_location="cpu", weights_only=False)
-    if not isinstance(data, dict) or data.get("format") not in (FORMAT, MODEL_FORMAT):
-        raise ValueError(f"{path}: not a humos-sim model or checkpoint file")
-    return {"config": data["config"], "model": data["model"], "step": int(data["step"])}

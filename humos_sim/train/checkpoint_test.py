@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from humos_sim.model import weights
 from humos_sim.train import checkpoint as ckpt
 
 
@@ -51,9 +52,9 @@ def test_rng_state_round_trip():
 
 
 def test_model_file_loads_weights_only(tmp_path):
-    payload = ckpt.model_payload({"name": "x"}, {"w": torch.ones(2)}, 3)
+    payload = weights.model_payload({"name": "x"}, {"w": torch.ones(2)}, 3)
     ckpt.atomic_save(payload, tmp_path / "model.pt")
-    data = ckpt.read_model_file(tmp_path / "model.pt")
+    data = weights.read_model_file(tmp_path / "model.pt")
     assert data["step"] == 3 and torch.equal(data["model"]["w"], torch.ones(2))
     with pytest.raises(ValueError, match="not a humos-sim"):
         ckpt.load_checkpoint(tmp_path / "model.pt")

@@ -18,10 +18,14 @@ from typing import Callable
 
 import torch
 
+from humos_sim.body import load_body
 from humos_sim.body.identity import Identity
+from humos_sim.data import deepmimic, load_motion, preprocess
+from humos_sim.data.features import build_clip_dataset
 from humos_sim.data.motion import Motion
 from humos_sim.errors import InputError
 from humos_sim.model.config import DataConfig
+from humos_sim.train.synthetic import synthetic_motions
 
 DEFAULT_SOURCE_PRESET = "adult-male"  # ours: for motions that carry no source identity
 
@@ -73,10 +77,7 @@ def default_source_identity(motion: Motion) -> Identity:
 def load_training_motions(cfg: DataConfig, seed: int = 0) -> list[Motion]:
     """The raw motions of a run: procedural walks, or all DeepMimic clips + ``cfg.motions``."""
     if cfg.source == "synthetic":
-        from humos_sim.train.synthetic import synthetic_motions  # noqa: PLC0415
-
         return synthetic_motions(cfg.synthetic_clips, cfg.clip_frames, cfg.fps, seed=seed)
-    from humos_sim.data import deepmimic, load_motion  # noqa: PLC0415
 
     specs = [f"{deepmimic.PREFIX}{name}" for name in deepmimic.CLIPS] + list(cfg.motions)
     return [load_motion(spec) for spec in specs]
@@ -86,9 +87,6 @@ def ground_on_source_bodies(motions: list[Motion], resolution: str = "low",
                             support_filter: bool = True) -> list[Motion]:
     """Each motion grounded on its source identity's body; with ``support_filter``, those
     failing the seed's support filter (§4.1) are dropped (logged with the reason)."""
-    from humos_sim.body import load_body  # noqa: PLC0415
-    from humos_sim.data import preprocess  # noqa: PLC0415
-
     kept = []
     for motion in motions:
         body = load_body(motion.source_identity, resolution)
@@ -102,8 +100,6 @@ def ground_on_source_bodies(motions: list[Motion], resolution: str = "low",
 def build_clip_set(cfg: DataConfig, source_identity: Callable[[Motion], Identity] = default_source_identity,
                    seed: int = 0) -> ClipSet:
     """The training tensors of a data config (see the module docstring)."""
-    from humos_sim.data.features import build_clip_dataset  # noqa: PLC0415
-
     motions = [m.replace(source_identity=source_identity(m)) for m in load_training_motions(cfg, seed=seed)]
     if cfg.ground and cfg.source != "synthetic":
         motions = ground_on_source_bodies(motions, support_filter=cfg.support_filter)

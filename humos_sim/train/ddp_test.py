@@ -50,7 +50,7 @@ def test_env_dist_info(monkeypatch):
 
 
 def test_a_process_group_of_the_caller_is_left_alone(tmp_path, monkeypatch):
-    import torch.distributed as dist  # noqa: PLC0415
+    import torch.distributed as dist  # noqa: PLC0415  (torch.distributed: only in DDP runs)
 
     for key in ("RANK", "WORLD_SIZE", "LOCAL_RANK"):
         monkeypatch.delenv(key, raising=False)

@@ -20,28 +20,39 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import json
 import logging
 import math
 import os
 import random
 import time
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Callable, Iterator, Literal
 
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
+from humos_sim.body import BatchPoser, load_body
 from humos_sim.body.identity import ANNY_FIELDS, PRESETS, Identity
 from humos_sim.errors import InputError
+from humos_sim.model import weights
 from humos_sim.model.config import HumosConfig, TargetConfig
 from humos_sim.model.cvae import HumosCVAE, parameter_count
+from humos_sim.options import check_types, positive
 from humos_sim.train import checkpoint as ckpt
-from humos_sim.train.data import ClipSet
+from humos_sim.train.data import ClipSet, build_clip_set, default_source_identity
 from humos_sim.train.ddp import (
-    DistInfo, barrier, distributed_session, mean_across_ranks, shard,
+    DistInfo,
+    barrier,
+    distributed_session,
+    mean_across_ranks,
+    shard,
 )
+from humos_sim.train.features import feature_codec
 from humos_sim.train.losses import FeatureCodec, TargetBodies, total_loss
 from humos_sim.train.sampling import ClipOrder, TargetSampler, sample_anny_adults, step_generator
+from humos_sim.train.synthetic import SyntheticBank, SyntheticPoser
 
 log = logging.getLogger(__name__)
 METRICS_FILE = "metrics.csv"
@@ -53,7 +64,7 @@ METRIC_FIELDS = (
 """Columns of metrics.csv (loss terms as in seed eq. 1-9; blank when a term is off)."""
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class RunOptions:
     """How to run a config (the ``humos-sim train`` flags)."""
 
@@ -61,7 +72,7 @@ class RunOptions:
     """Run directory: checkpoints, model.pt, metrics.csv, config.json."""
     steps: int | None = None
     """Total optimisation steps of the run (None: ``config.train.steps``)."""
-    device: str = "auto"
+    device: Literal["auto", "cuda", "cpu"] = "auto"
     """'cuda', 'cpu' or 'auto' (CUDA when available)."""
     resume: bool = False
     """Continue from the newest checkpoint in ``out_dir`` (fresh start when there is none)."""
@@ -73,6 +84,11 @@ class RunOptions:
     """tqdm progress bar on rank 0."""
     time_limit_s: float | None = None
     """Stop (with a checkpoint) once this much wall time has passed: for bounded sessions."""
+
+    def validate(self, prefix: str = "") -> RunOptions:
+        check_types(self, prefix)
+        positive(self, "steps", "time_limit_s", prefix=prefix)
+        return self
 
 
 @dataclasses.dataclass
@@ -140,13 +156,10 @@ def make_target_bodies(config: HumosConfig, device: torch.device) -> TargetBodie
         return None
     tcfg = config.target
     if config.loss.body_model == "synthetic":
-        from humos_sim.train.synthetic import SyntheticBank, SyntheticPoser  # noqa: PLC0415
-
         if tcfg.bank_size == 0:
             return TargetBodies(pose_fn=SyntheticPoser())
         vectors = torch.tensor([i.vector() for i in bank_identities(tcfg)], dtype=torch.float64)
         return TargetBodies(bank=SyntheticBank(vectors.to(device)))
-    from humos_sim.body import BatchPoser, load_body  # noqa: PLC0415
 
     bodies = [load_body(identity, config.loss.mesh) for identity in bank_identities(tcfg)]
     return TargetBodies(bank=BatchPoser(bodies).to(device, torch.float32))
@@ -154,8 +167,6 @@ def make_target_bodies(config: HumosConfig, device: torch.device) -> TargetBodie
 
 def default_codec() -> FeatureCodec:
     """The feature layout of humos_sim.data.features as the losses need it."""
-    from humos_sim.train.features import feature_codec  # noqa: PLC0415
-
     return feature_codec()
 
 
@@ -190,7 +201,7 @@ class MetricsLog:
         self._file = self.path.open("a", newline="")
         self._writer = csv.DictWriter(self._file, fieldnames=METRIC_FIELDS, extrasaction="ignore")
         try:
-            from torch.utils.tensorboard import SummaryWriter  # noqa: PLC0415
+            from torch.utils.tensorboard import SummaryWriter  # noqa: PLC0415  (optional: tensorboard)
         except ImportError:  # TensorBoard is optional
             SummaryWriter = None
         if SummaryWriter is not None:
@@ -265,7 +276,7 @@ class Trainer:
         torch.manual_seed(options.seed * 1000 + 1 + self.info.rank)
         self.net = self.model
         if self.info.distributed:
-            from torch.nn.parallel import DistributedDataParallel  # noqa: PLC0415
+            from torch.nn.parallel import DistributedDataParallel  # noqa: PLC0415  (torch.distributed: only in DDP runs)
 
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.net = DistributedDataParallel(self.model, device_ids=ids)
@@ -275,14 +286,14 @@ class Trainer:
         """The full training state (RNG states of every rank gathered on each rank)."""
         rng = ckpt.capture_rng_state()
         if self.info.distributed:
-            import torch.distributed as dist  # noqa: PLC0415
+            import torch.distributed as dist  # noqa: PLC0415  (only in DDP runs)
 
             gathered: list = [None] * self.info.world_size
             dist.all_gather_object(gathered, rng)
         else:
             gathered = [rng]
         return {
-            "format": ckpt.FORMAT, "step": self.step, "config": self.config.to_dict(),
+            "format": weights.CHECKPOINT_FORMAT, "step": self.step, "config": self.config.to_dict(),
             "model": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),
             "scheduler": self.scheduler.state_dict(), "data_order": self.order.state_dict(),
             "rng": gathered, "world_size": self.info.world_size, "seed": self.options.seed,
@@ -293,8 +304,8 @@ class Trainer:
         path = ckpt.checkpoint_path(self.run_dir, self.step)
         if self.info.is_main:
             ckpt.atomic_save(state, path)
-            ckpt.atomic_save(ckpt.model_payload(state["config"], state["model"], self.step),
-                             self.run_dir / ckpt.MODEL_FILE)
+            ckpt.atomic_save(weights.model_payload(state["config"], state["model"], self.step),
+                             self.run_dir / weights.MODEL_FILE)
             ckpt.prune_checkpoints(self.run_dir, self.config.train.keep_checkpoints)
         barrier(self.info)
         return path
@@ -407,7 +418,7 @@ class Trainer:
             metrics.close()
         if saved_step != self.step:
             path = self.save()
-        model_file = self.run_dir / ckpt.MODEL_FILE
+        model_file = self.run_dir / weights.MODEL_FILE
         return TrainResult(self.step, last, path, model_file if model_file.is_file() else None)
 
     def _out_of_time(self, started: float) -> bool:
@@ -417,21 +428,17 @@ class Trainer:
             return False
         flag = torch.tensor([float(time.monotonic() - started >= limit)], device=self.device)
         if self.info.distributed:
-            import torch.distributed as dist  # noqa: PLC0415
+            import torch.distributed as dist  # noqa: PLC0415  (only in DDP runs)
 
             dist.broadcast(flag, src=0)
         return bool(flag.item())
 
 
 def _progress(total: int, initial: int, enabled: bool, desc: str):
-    from tqdm.auto import tqdm  # noqa: PLC0415
-
     return tqdm(total=total, initial=initial, disable=not enabled, desc=desc, dynamic_ncols=True)
 
 
 def _write_json(path: Path, data: dict) -> None:
-    import json  # noqa: PLC0415
-
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
     os.replace(tmp, path)
@@ -447,12 +454,11 @@ def train(config: HumosConfig, options: RunOptions, *, clips: ClipSet | None = N
     ``source_identity(motion) -> Identity`` is the hook for the clips' source identities.
     """
     config.validate()
+    options.validate()
     device_type = "cuda" if _wants_cuda(options.device) else "cpu"
     with distributed_session(device_type) as info, deterministic_mode(options.deterministic):
         codec = codec or default_codec()
         if clips is None:
-            from humos_sim.train.data import build_clip_set, default_source_identity  # noqa: PLC0415
-
             clips = build_clip_set(config.data, source_identity or default_source_identity, seed=options.seed)
         wrapped = None if bodies is None else TargetBodies.wrap(bodies)
         trainer = Trainer(config, options, clips, codec, wrapped, info)
@@ -462,8 +468,6 @@ def train(config: HumosConfig, options: RunOptions, *, clips: ClipSet | None = N
 def prepare(config: HumosConfig, seed: int = 0) -> str:
     """Build a run's clips and target bodies once on the CPU (the body cache then serves the
     GPU run without anny); returns a one-line summary."""
-    from humos_sim.train.data import build_clip_set  # noqa: PLC0415
-
     clips = build_clip_set(config.data, seed=seed)
     bodies = make_target_bodies(config, torch.device("cpu"))
     bank = None if bodies is None or bodies.bank_vectors is None else len(bodies.bank_vectors)

@@ -18,8 +18,8 @@ from humos_sim.model.inference import load_model
 from humos_sim.train import checkpoint as ckpt
 from humos_sim.train.data import build_clip_set
 from humos_sim.train.features import feature_codec
-from humos_sim.train.losses import TargetBodies, cycle_loss, physics_terms
 from humos_sim.train.loop import RunOptions, deterministic_mode, train
+from humos_sim.train.losses import TargetBodies, cycle_loss, physics_terms
 from humos_sim.train.synthetic import SyntheticPoser
 
 REPO = Path(__file__).resolve().parents[2]

@@ -16,6 +16,7 @@ from torch.nn import functional as F
 
 from humos_sim.model.config import LossConfig
 from humos_sim.model.cvae import CycleOutput, LatentDistribution
+from humos_sim.physics.losses import FOOT_CONTACT_HEIGHT, physics_losses
 from humos_sim.skeleton import FOOT_JOINTS, NUM_JOINTS
 
 GEODESIC_EPS = 1e-7  # ours: keeps the sine's square root differentiable at zero angle
@@ -192,8 +193,6 @@ def physics_terms(motion_ab: Tensor, codec: FeatureCodec, fps: float, cfg: LossC
     float a body pays to lift its feet out of contact, and training learns to hover: the tiny
     overfit (``loop_test.py``) then floats a short body 8 cm and sinks a tall one 14 cm.
     """
-    from humos_sim.physics.losses import FOOT_CONTACT_HEIGHT, physics_losses  # noqa: PLC0415
-
     root, rotations = codec.to_pose(motion_ab)
     vectors = target_vectors.to(device=motion_ab.device, dtype=torch.float32)
     index = None if target_index is None else target_index.to(motion_ab.device)

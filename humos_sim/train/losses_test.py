@@ -12,7 +12,13 @@ from humos_sim.model.cvae import CycleOutput, LatentDistribution
 from humos_sim.physics.losses import slide
 from humos_sim.train.features import feature_codec
 from humos_sim.train.losses import (
-    TargetBodies, cycle_loss, geodesic_angle, kl_to_standard_normal, latent_l1, physics_terms, total_loss,
+    TargetBodies,
+    cycle_loss,
+    geodesic_angle,
+    kl_to_standard_normal,
+    latent_l1,
+    physics_terms,
+    total_loss,
 )
 from humos_sim.train.synthetic import SyntheticBank, SyntheticPoser, synthetic_motions
 
@@ -109,7 +115,8 @@ def test_total_loss_weights_and_gradients():
     bodies = TargetBodies(pose_fn=SyntheticPoser())
     off = LossConfig(physics=0.0, dyn=0.0)
     total, terms = total_loss(out, feats.detach(), feature_codec(), off, 20.0, None, ident, None)
-    assert "physics" not in terms and torch.allclose(total, terms["cycle"] + 1e-5 * terms["kl"] + 1e-2 * terms["latent"])
+    assert "physics" not in terms
+    assert torch.allclose(total, terms["cycle"] + 1e-5 * terms["kl"] + 1e-2 * terms["latent"])
     on = LossConfig(body_model="synthetic")
     total, terms = total_loss(out, feats.detach(), feature_codec(), on, 20.0, bodies, ident, None)
     assert torch.allclose(total, terms["cycle"] + terms["physics"] + 1e-4 * terms["dyn"]

@@ -6,7 +6,11 @@ from humos_sim.body.identity import ANNY_FIELDS
 from humos_sim.model.config import TargetConfig
 from humos_sim.train.ddp import DistInfo, shard
 from humos_sim.train.sampling import (
-    ClipOrder, TargetSampler, sample_anny_adults, sample_smpl_identities, step_generator,
+    ClipOrder,
+    TargetSampler,
+    sample_anny_adults,
+    sample_smpl_identities,
+    step_generator,
 )
 
 

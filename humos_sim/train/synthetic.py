@@ -19,6 +19,7 @@ import torch
 from torch import Tensor
 
 from humos_sim.body.identity import ANNY_FIELDS
+from humos_sim.body.model import skin
 from humos_sim.data.motion import Motion
 from humos_sim.data.rotations import rot_x, rot_z
 from humos_sim.skeleton import JOINT_INDEX, NUM_JOINTS
@@ -73,8 +74,6 @@ class SyntheticPoser:
         return (total / self.num_vertices)[:, None].expand(len(identity_vectors), self.num_vertices)
 
     def __call__(self, identity_vectors: Tensor, root_translation: Tensor, rotations: Tensor):
-        from humos_sim.body.model import skin  # noqa: PLC0415
-
         vectors = identity_vectors.to(rotations)
         rest_j, rest_v = self.rest(vectors)
         posed = skin(rest_j[:, None], rest_v[:, None], self._weights.to(rotations), root_translation, rotations)

@@ -1,0 +1,45 @@
+"""``load_motion``: a Motion from anything a command-line ``MOTION`` argument may be
+(``humos_sim.data`` describes the forms)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from humos_sim.data import amass, bvh, deepmimic, joints
+from humos_sim.data.motion import Motion, from_npz_arrays, read_npz
+from humos_sim.errors import InputError
+
+
+def load_motion(spec) -> Motion:
+    """A Motion from ``deepmimic:<clip>``, an ``.npz`` (ours or AMASS), a DeepMimic ``.txt``,
+    or a Motion (returned as is). Bad input raises ``InputError``."""
+    if isinstance(spec, Motion):
+        return spec
+    text = str(spec)
+    if text.startswith(deepmimic.PREFIX):
+        return deepmimic.load_deepmimic(text)
+    path = Path(text)
+    if path.suffix == ".npz":
+        return _load_npz(path)
+    if path.suffix == ".txt" and path.is_file():
+        return deepmimic.load_deepmimic(path)
+    if path.suffix.lower() == ".bvh":
+        return bvh.load_bvh(path)
+    if path.suffix.lower() == ".npy":
+        return joints.load_positions(path)
+    raise InputError(
+        f"motion {text!r}: expected deepmimic:<clip> (one of {', '.join(deepmimic.CLIPS)}), "
+        "a .npz file (humos-sim or AMASS), a DeepMimic .txt clip, a .bvh file or a .npy of joint positions"
+    )
+
+
+def _load_npz(path: Path) -> Motion:
+    arrays = read_npz(path)
+    if "format" in arrays:
+        return from_npz_arrays(arrays, str(path))
+    if amass.is_amass(arrays):
+        return amass.load_amass(path)
+    raise InputError(
+        f"motion file {str(path)!r}: neither a humos-sim motion (field 'format') nor AMASS "
+        f"(fields {list(amass.REQUIRED_KEYS)}); found fields {sorted(arrays)}"
+    )
