@@ -5,6 +5,9 @@ import os
 import subprocess
 import sys
 
+import pytest
+
+from humos_sim.cli import COMMANDS, main
 from humos_sim.commands._common import json_stdout, print_json
 
 
@@ -24,3 +27,12 @@ def test_body_json_on_a_fresh_body_cache_is_valid_json(tmp_path, adult_male_body
     assert "Warp" in run.stderr  # the banner was printed, to stderr
     summary = json.loads(run.stdout)
     assert abs(summary["mass_kg"] - adult_male_body.total_mass) < 1e-6
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_every_subcommand_has_help(command, capsys):
+    """Flags made from configuration fields render (their docstrings become help text)."""
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--help"])
+    assert exit_info.value.code == 0
+    assert f"usage: humos-sim {command}" in capsys.readouterr().out

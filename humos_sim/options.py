@@ -395,7 +395,8 @@ def add_flags(parser: argparse.ArgumentParser, cls: type, flags: Mapping[str, st
         hint, default = field_hint(cls, where), field_default(cls, where)
         doc = " ".join(field_doc(cls, where).split()).replace("%", "%%")
         if hint is bool:
-            parser.add_argument(flag, action="store_false" if default else "store_true", help=doc)
+            parser.add_argument(flag, action="store_false" if default else "store_true",
+                                help=f"{doc} (on unless this flag is given)" if default else doc)
             continue
         shown = "" if default is None else f" (default: {default})"
         parser.add_argument(flag, default=default, choices=choices(hint),

@@ -37,7 +37,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--assist-timeconst", type=float, default=field_default(TrackConfig, "assist_solref")[0],
                         metavar="S", help="time constant (s) of the root assist spring-damper (assist_solref's first "
                         "value; default: %(default)s)")
-    add_set_argument(parser, TrackConfig, covered=[*FLAGS, "assist_solref"])
+    add_set_argument(parser, TrackConfig, covered=FLAGS)
     parser.add_argument("--video", action="store_true",
                         help="also write NN_<motion>.gif, simulated (left) next to the reference (right), "
                              "at the motion's frame rate; needs offscreen OpenGL (MUJOCO_GL=egl or osmesa)")

@@ -56,3 +56,8 @@ def test_track_bad_input(tmp_path, capsys):
     assert cli.main(["track", "deepmimic:walk", "--identity", "adult-male", "--out", str(tmp_path), "--assist",
                      "--assist-vertical-timeconst", "-0.2"]) == 2
     assert "assist_vertical_timeconst" in capsys.readouterr().err
+    for setting, message in (("timestep=0", "timestep: expected a positive number"),
+                             ("speed=3", "TrackConfig has no field 'speed'")):
+        assert cli.main(["track", "deepmimic:walk", "--identity", "adult-male", "--out", str(tmp_path),
+                         "--set", setting]) == 2
+        assert message in capsys.readouterr().err
