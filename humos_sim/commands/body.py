@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import trimesh
 
-from humos_sim.body.model import RESOLUTIONS
+from humos_sim.body.model import RESOLUTIONS, Body
 from humos_sim.commands._common import add_identity_argument, print_json
 from humos_sim.errors import InputError
 from humos_sim.io import atomic_write_bytes
@@ -18,7 +18,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--export", metavar="PATH.ply", help="write the rest mesh (PLY, OBJ or STL)")
 
 
-def body_summary(body) -> dict:
+def body_summary(body: Body) -> dict:
     """The JSON figures of a body (height, mass, volume, segments, rest joints)."""
     return {
         "identity": body.identity.to_dict(),
@@ -37,7 +37,7 @@ def body_summary(body) -> dict:
     }
 
 
-def export_mesh(body, path: str) -> None:
+def export_mesh(body: Body, path: str) -> None:
     suffix = path.rsplit(".", 1)[-1].lower() if "." in path else ""
     if suffix not in ("ply", "obj", "stl"):
         raise InputError(f"--export: expected a .ply, .obj or .stl path, got {path!r}")

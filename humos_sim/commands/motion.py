@@ -17,11 +17,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from humos_sim.body.model import Body
 from humos_sim.commands._common import MOTION_HELP, print_json
 from humos_sim.data import load_motion, preprocess
 from humos_sim.data.bvh import load_bvh
 from humos_sim.data.joints import POSITIONS_FPS, load_positions
-from humos_sim.data.motion import mean_root_speed
+from humos_sim.data.motion import Motion, mean_root_speed
 from humos_sim.data.preprocess import frame_heights
 from humos_sim.errors import InputError
 
@@ -68,7 +69,7 @@ INPUT_OPTIONS = {"bvh_map": ("--bvh-map", (".bvh",)), "fit_identity": ("--fit-id
                  "positions_up": ("--positions-up", (".npy",))}
 
 
-def motion_info(motion, body=None) -> dict:
+def motion_info(motion: Motion, body: Body | None = None) -> dict:
     """The figures ``motion info`` reports; ``min_foot_height_m`` only with a body."""
     info = {
         "frames": motion.num_frames,

@@ -1,5 +1,5 @@
-"""Preprocessing (seed §3, §4.1): resample, canonicalise, mirror, fixed-length clips,
-grounding for a body and the seed's ground-support filter.
+"""Preprocessing (HUMOS §3, §4.1): resample, canonicalise, mirror, fixed-length clips,
+grounding for a body and HUMOS's ground-support filter.
 
 The transforms take a ``Motion`` and return a new one. Grounding and the filter need a body:
 anything with ``pose(root_translation, rotations) -> posed`` (``posed.vertices`` [T, V, 3])
@@ -15,6 +15,7 @@ import logging
 import numpy as np
 import torch
 
+from humos_sim.body.model import Body
 from humos_sim.constants import LEARNING_FPS
 from humos_sim.data.motion import Motion, forward_kinematics, global_rotations
 from humos_sim.data.rotations import axis_angle_to_matrix, matrix_to_axis_angle, rot_z
@@ -23,9 +24,9 @@ from humos_sim.skeleton import FOOT_SEGMENTS, MIRROR, NUM_JOINTS
 
 log = logging.getLogger(__name__)
 
-CLIP_FRAMES = 200  # seed §4.1: training sequence length T = 200
-MAX_FOOT_HEIGHT = 0.20  # seed §4.1: exclude sequences whose feet are > 20 cm above ground
-# The seed drops sequences whose lowest vertex over all frames "is not grounded" without a
+CLIP_FRAMES = 200  # HUMOS §4.1: training sequence length T = 200
+MAX_FOOT_HEIGHT = 0.20  # HUMOS §4.1: exclude sequences whose feet are > 20 cm above ground
+# HUMOS drops sequences whose lowest vertex over all frames "is not grounded" without a
 # number; we call a sequence grounded when that vertex is within 5 cm of z = 0 (our choice).
 GROUNDED_TOL = 0.05
 POSE_CHUNK = 256  # frames posed at a time when measuring heights (bounds memory, our choice)
@@ -94,7 +95,7 @@ def heading_angle(root_rotation: np.ndarray) -> float:
 
 
 def canonicalize(motion: Motion) -> Motion:
-    """Remove the first frame's heading about z and move its root x, y to the origin (seed §3).
+    """Remove the first frame's heading about z and move its root x, y to the origin (HUMOS §3).
 
     Idempotent: a canonical motion has heading 0 and root xy = 0 in its first frame.
     """
@@ -107,7 +108,7 @@ def canonicalize(motion: Motion) -> Motion:
 
 
 def mirror(motion: Motion) -> Motion:
-    """Left <-> right mirror image (seed §4.1 augmentation) across the x = 0 plane.
+    """Left <-> right mirror image (HUMOS §4.1 augmentation) across the x = 0 plane.
 
     Joint j takes the rotation of its partner ``MIRROR[j]`` reflected as M R M with
     M = diag(-1, 1, 1); root x -> -x. On a left/right symmetric skeleton this reflects every
@@ -219,7 +220,7 @@ def _to_numpy(x) -> np.ndarray:
     return x.detach().cpu().numpy()
 
 
-def frame_heights(motion: Motion, body, chunk: int = POSE_CHUNK) -> tuple[np.ndarray, np.ndarray]:
+def frame_heights(motion: Motion, body: Body | SkeletonBody, chunk: int = POSE_CHUNK) -> tuple[np.ndarray, np.ndarray]:
     """Per frame: height of the lowest vertex and of the lowest foot vertex, both (T,) [m].
 
     Foot vertices are those whose segment is in ``skeleton.FOOT_SEGMENTS`` (ankles, feet).
@@ -238,7 +239,7 @@ def frame_heights(motion: Motion, body, chunk: int = POSE_CHUNK) -> tuple[np.nda
     return np.concatenate(lowest), np.concatenate(lowest_foot)
 
 
-def _pose(body, root: np.ndarray, rot: np.ndarray):
+def _pose(body: Body | SkeletonBody, root: np.ndarray, rot: np.ndarray):
     if isinstance(body, SkeletonBody):
         return body.pose(root, rot)
 
@@ -249,7 +250,7 @@ def _pose(body, root: np.ndarray, rot: np.ndarray):
                          torch.tensor(rot, dtype=dtype, device=device))
 
 
-def ground(motion: Motion, body) -> Motion:
+def ground(motion: Motion, body: Body | SkeletonBody) -> Motion:
     """Shift the motion vertically so the body's lowest vertex over the sequence is at z = 0."""
     lowest, _ = frame_heights(motion, body)
     return translate(motion, (0.0, 0.0, -float(lowest.min())))
@@ -257,7 +258,7 @@ def ground(motion: Motion, body) -> Motion:
 
 @dataclasses.dataclass(frozen=True)
 class SupportCheck:
-    """Outcome of the seed's ground-support filter for one motion on one body."""
+    """Outcome of HUMOS's ground-support filter for one motion on one body."""
 
     ok: bool
     reason: str
@@ -267,9 +268,9 @@ class SupportCheck:
     """Highest per-frame lowest-foot-vertex height [m]."""
 
 
-def check_support(motion: Motion, body, max_foot_height: float = MAX_FOOT_HEIGHT,
+def check_support(motion: Motion, body: Body | SkeletonBody, max_foot_height: float = MAX_FOOT_HEIGHT,
                   grounded_tol: float = GROUNDED_TOL) -> SupportCheck:
-    """The seed's filter (§4.1): reject a motion whose feet are more than ``max_foot_height``
+    """HUMOS's filter (§4.1): reject a motion whose feet are more than ``max_foot_height``
     above the ground in some frame, or whose lowest vertex over all frames is not grounded
     (further than ``grounded_tol`` from z = 0)."""
     lowest, lowest_foot = frame_heights(motion, body)
@@ -286,7 +287,7 @@ def check_support(motion: Motion, body, max_foot_height: float = MAX_FOOT_HEIGHT
     return SupportCheck(True, "", low, high_foot)
 
 
-def filter_supported(motions: list[Motion], body, **limits) -> list[Motion]:
+def filter_supported(motions: list[Motion], body: Body | SkeletonBody, **limits) -> list[Motion]:
     """The motions that pass ``check_support``; each dropped one is logged with its reason."""
     kept = []
     for motion in motions:
