@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The torch-only GPU benchmarks in one call (physics losses: issue 4; training step: issue 8), for
+# The torch-only GPU benchmarks in one call (physics losses, training step), for
 # a GPU machine without internet: the bodies made by `HUMOS_SIM_CACHE_DIR=.bodycache humos-sim
 # train --config demo-small --prepare-only` in $HUMOS_SIM_CACHE_DIR (default .bodycache).
 # Results go to $OUT (default ./gpu_out). DEMO=1 also times the demo-small config. PHYSICS_ARGS

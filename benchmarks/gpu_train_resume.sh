@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# GPU training call (issue 8): resumes a demo-small run on a GPU machine with no internet and
+# GPU training call: resumes a demo-small run on a GPU machine with no internet and
 # brings back what fits the device tool's return limits (16 MiB a file: model.pt, metrics.csv,
 # config.json and the log; the ~23 MB resumable checkpoints stay behind).
 #   Here:  RUN=runs/demo bash benchmarks/gpu_train_resume.sh --pack   -> .gpucarry/resume

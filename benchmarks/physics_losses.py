@@ -38,8 +38,8 @@ from humos_sim.physics import physics_losses
 from humos_sim.physics.fused import triton_available
 from humos_sim.skeleton import NUM_JOINTS
 
-VERTICES = {"full": 13_718, "low": 1_229}  # anny full mesh / notoes_collapse10pc (DESIGN.md)
-SEGMENT_POINTS = 132  # 22 segments x 6 mass points (DESIGN.md, body model)
+VERTICES = {"full": 13_718, "low": 1_229}  # anny full mesh / notoes_collapse10pc (docs/design.md)
+SEGMENT_POINTS = 132  # 22 segments x 6 mass points (docs/design.md, body model)
 # Peak HBM bandwidth in TB/s by device-name substring: NVIDIA H100 SXM5 and H200 data sheets.
 PEAK_TBPS = {"H200": 4.8, "H100": 3.35}
 DTYPES = {"float32": torch.float32, "float64": torch.float64, "bfloat16": torch.bfloat16}
@@ -174,8 +174,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--zmp-points",
         default="vertices,segments",
-        help="comma list: ZMP over the mesh vertices (seed §3.4) and/or the 132 segment "
-        "mass points (DESIGN.md: the same rigid-body ZMP, far cheaper)",
+        help="comma list: ZMP over the mesh vertices (HUMOS §3.4) and/or the 132 segment "
+        "mass points (docs/design.md: the same rigid-body ZMP, far cheaper)",
     )
     parser.add_argument(
         "--modes",

@@ -5,7 +5,7 @@ assist actuators) rolled out from the same initial states with the same control 
 items, steps and threads, so only the tracking machinery differs; (2) the full tracking path of
 ``tracking.Tracker.track`` (reference + feed-forward + controls, rollout, metrics), bodies and models built beforehand;
 (3) its simulate-and-evaluate part alone (``Tracker.run`` on the prepared items, batch by batch). Prints steps/s,
-the ratio to the bare rate (goal >= 0.8, DESIGN.md "Performance bars") and the realtime factor
+the ratio to the bare rate (goal >= 0.8, docs/design.md "Performance bars") and the realtime factor
 (simulated seconds per wall second, all threads together).
 
     python benchmarks/tracking_cpu.py [--identity adult-male] [--cycles 4] [--repeat 3]

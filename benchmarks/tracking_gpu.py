@@ -1,6 +1,6 @@
 """GPU tracking throughput (MuJoCo Warp) vs a bare ``mujoco_warp.step`` and the CPU rollout.
 
-In one run, on one warp device (issue 9):
+In one run, on one warp device:
 
 1. memory: device bytes one world takes (MJWarp Data + batched model rows, measured) plus its
    inputs/outputs for a ``--duration`` s clip, and the worlds one batch can hold;

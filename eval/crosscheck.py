@@ -133,7 +133,7 @@ def inverse_dynamics_wrench(model: mujoco.MjModel, qpos: np.ndarray,
 
 def ground_point_of_wrench(force: np.ndarray, torque: np.ndarray, point: np.ndarray) -> np.ndarray:
     """Point on z = 0 where the wrench (force, torque about ``point``) has no horizontal
-    moment (the CoP / ZMP of a ground reaction; DESIGN.md, MuJoCo)."""
+    moment (the CoP / ZMP of a ground reaction; docs/design.md, MuJoCo)."""
     fz = force[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         px = point[:, 0] - (torque[:, 1] + point[:, 2] * force[:, 0]) / fz

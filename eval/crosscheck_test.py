@@ -1,4 +1,4 @@
-"""Cross-check acceptance (issue 7): A (analytic) vs B (inverse dynamics) in closed form."""
+"""Cross-check acceptance: A (analytic) vs B (inverse dynamics) in closed form."""
 
 import mujoco
 import numpy as np

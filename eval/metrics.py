@@ -1,7 +1,7 @@
-"""Kinematic physics metrics of a motion on a body (seed §4, Tab. 1; DESIGN.md, Physics terms).
+"""Kinematic physics metrics of a motion on a body (HUMOS §4, Tab. 1; docs/design.md, Physics terms).
 
 Five numbers per clip, with the PhysDiff definitions as the HUMOS code computes them
-(DESIGN.md); z_min is the height of the lowest mesh vertex of a frame:
+(docs/design.md); z_min is the height of the lowest mesh vertex of a frame:
 
 - **Penetrate (cm)**: mean |z_min| over the frames with z_min < -CONTACT_TOL.
 - **Float (cm)**: mean z_min over the frames with z_min >= CONTACT_TOL.
@@ -40,12 +40,12 @@ from humos_sim.physics.losses import FOOT_CONTACT_HEIGHT
 from humos_sim.physics.zmp import zmp
 from humos_sim.skeleton import FOOT_JOINTS
 
-CONTACT_TOL = 0.005  # m, PhysDiff/HUMOS metrics (DESIGN.md): Penetrate/Float tolerance
+CONTACT_TOL = 0.005  # m, PhysDiff/HUMOS metrics (docs/design.md): Penetrate/Float tolerance
 # m/s, ours: PhysDiff counts any "non-zero average velocity" of contacting feet as skating;
 # 1 mm/s is a numerical zero (float32 positions 10 m from the origin jitter ~1e-5 m/s).
 SKATE_SPEED_TOL = 1e-3
-BOS_HEIGHT = 0.05  # m, HUMOS code (DESIGN.md): BoS vertices are lower than 5 cm ...
-BOS_MAX_STEP = 0.02  # m per frame, HUMOS code (DESIGN.md): ... and move less than 2 cm/frame
+BOS_HEIGHT = 0.05  # m, HUMOS code (docs/design.md): BoS vertices are lower than 5 cm ...
+BOS_MAX_STEP = 0.02  # m per frame, HUMOS code (docs/design.md): ... and move less than 2 cm/frame
 COLLINEAR_TOL = 1e-6  # m, ours: support points within 1 um (RMS) of a line form a segment
 METRIC_KEYS = ("penetrate_cm", "float_cm", "skate_pct", "dyn_stability_pct", "bos_dist_cm")
 
@@ -252,7 +252,7 @@ def motion_metrics(motion: Motion, body: Body, *, variant: str = "standard",
                    mass_model: str = "vertices") -> ClipMetrics:
     """:class:`ClipMetrics` of ``motion`` (a Motion) posed on ``body`` (a Body).
 
-    ``mass_model``: ``"vertices"`` (the seed's vertex masses) or ``"segments"`` (the six-point
+    ``mass_model``: ``"vertices"`` (HUMOS's vertex masses) or ``"segments"`` (the six-point
     segment masses the MJCF carries). Foot contact is relative to each foot joint's rest height
     (``Body.foot_contact_heights``).
     """

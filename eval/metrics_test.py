@@ -1,4 +1,4 @@
-"""The five kinematic metrics on constructed cases (issue 4 acceptance)."""
+"""The five kinematic metrics on constructed cases."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """The evaluation runner: (motion, target identity, method) items -> one tidy row each.
 
-Methods (seed §4.2): ``simple`` copies the source rotations and translation onto the target
+Methods (HUMOS §4.2): ``simple`` copies the source rotations and translation onto the target
 body; ``simple-g`` then grounds the sequence on the target body (lowest vertex on the floor);
 ``humos`` / ``humos:CKPT`` retargets with a trained c-VAE; ``source`` is the reference row: the
 source motion unchanged on its own source body (the target identity is ignored), i.e. what the

@@ -1,4 +1,4 @@
-"""Tables in the seed's format (Tab. 1 methods x five metrics, Tab. 3 ablations), a simulation
+"""Tables in HUMOS's format (Tab. 1 methods x five metrics, Tab. 3 ablations), a simulation
 table and a cross-check table, from the runner's rows; CSV, JSON summary and markdown."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The canonical skeleton: the 22 SMPL body joints in SMPL order (DESIGN.md, Conventions).
+"""The canonical skeleton: the 22 SMPL body joints in SMPL order (docs/design.md, Conventions).
 
 Identity rotations put a body in SMPL's rest convention after the Y-up -> Z-up change that
 AMASS applies: a T-pose, Z up, facing -Y, the body's left side towards +X.
@@ -50,7 +50,7 @@ TPOSE_JOINTS: tuple[tuple[float, float, float], ...] = (
 # ankles; tells units (BVH) and checks metres (joint positions).
 HEAD_ABOVE_ANKLES_M = (0.8, 3.0)
 
-# Foot joints used by the slide loss and the Skate metric (seed §3.3: ankles and feet).
+# Foot joints used by the slide loss and the Skate metric (HUMOS §3.3: ankles and feet).
 FOOT_JOINTS: tuple[int, ...] = (7, 8, 10, 11)
 # Segments allowed to touch the ground without counting as a fall (tracking).
 FOOT_SEGMENTS: tuple[int, ...] = (7, 8, 10, 11)

@@ -63,7 +63,7 @@ JOINT_RANGES_DEG: dict[str, dict[str, tuple[float, float]]] = {
 }
 
 # Reference PD gains at 77 kg (SMPLSim humanoid: legs 800/80, torso 1000/100, arms 500/50,
-# wrists 300/30; DESIGN.md) and torque limits per group (N m at 77 kg; peak human joint
+# wrists 300/30; docs/design.md) and torque limits per group (N m at 77 kg; peak human joint
 # torques are ~250-300 N m at hip/knee, ~100 N m at the shoulder, Anderson et al. 2007).
 GAIN_GROUPS: dict[str, tuple[float, float, float]] = {
     "legs": (800.0, 80.0, 400.0),

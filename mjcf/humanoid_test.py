@@ -1,4 +1,4 @@
-"""Acceptance of the shape-scaled humanoid (issue 5)."""
+"""Acceptance of the shape-scaled humanoid."""
 
 import mujoco
 import numpy as np

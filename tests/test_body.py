@@ -1,4 +1,4 @@
-"""Acceptance of the body model and the mass model (issue 2)."""
+"""Acceptance of the body model and the mass model."""
 
 import numpy as np
 import torch
@@ -13,7 +13,7 @@ from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES, MIRROR
 DE_LEVA = {
     "thigh": (14.16, 14.78), "shank": (4.33, 4.81), "trunk": (43.46, 42.57), "head_neck": (6.94, 6.68),
 }
-TOLERANCE_POINTS = 5.0  # "within a few points" (issue 2); skinning puts the buttocks in the pelvis
+TOLERANCE_POINTS = 5.0  # our acceptance bound, "within a few points"; skinning puts the buttocks in the pelvis
 
 
 def _frac(body, names):

@@ -21,7 +21,7 @@ import torch
 from humos_sim.body.identity import Identity
 from humos_sim.skeleton import JOINT_NAMES, NUM_JOINTS
 
-# SMPL-22 joint -> anny bone whose head is that joint (DESIGN.md, "Pose convention").
+# SMPL-22 joint -> anny bone whose head is that joint (docs/design.md, "Pose convention").
 SMPL_TO_ANNY: dict[str, str] = {
     "pelvis": "root", "l_hip": "upperleg01.L", "r_hip": "upperleg01.R",
     "spine1": "spine04", "l_knee": "lowerleg01.L", "r_knee": "lowerleg01.R",

@@ -1,6 +1,6 @@
 """Fit an anny identity to a skeleton: the phenotype whose bone lengths best match.
 
-Used to give unlabelled mocap (the DeepMimic clips) a source body (issue 8). Bone lengths
+Used to give unlabelled mocap (the DeepMimic clips) a source body. Bone lengths
 do not depend on the pose, so anny's rest (A-pose) bone heads are compared directly. The
 search is a grid over the phenotypes that set the skeleton (gender, height, proportions;
 age fixed to a young adult, muscle and weight left at 0.5, which barely move the bones),

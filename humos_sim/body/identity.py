@@ -11,7 +11,7 @@ from pathlib import Path
 from humos_sim.errors import InputError
 
 ANNY_FIELDS: tuple[str, ...] = ("gender", "age", "muscle", "weight", "height", "proportions")
-ADULT_AGE = 2.0 / 3.0  # anny: age 2/3 is a young adult, 0.5 an adolescent (DESIGN.md)
+ADULT_AGE = 2.0 / 3.0  # anny: age 2/3 is a young adult, 0.5 an adolescent (docs/design.md)
 SMPL_GENDERS = ("neutral", "male", "female")
 
 # Named presets of realistic adults (anny phenotypes, each in [0, 1]; gender 0 = male).

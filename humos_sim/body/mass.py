@@ -5,7 +5,7 @@ winding-number query; each inside voxel belongs to the dominant skinning segment
 closest surface point (barycentric blend of the face's vertex weights). Each segment's
 mass, centre of mass and inertia tensor follow from its voxels (each voxel a uniform cube).
 Two point-mass distributions derive from it: six mass points per segment that reproduce
-its inertial exactly (DESIGN.md), and vertex masses (each segment's mass spread over the
+its inertial exactly (docs/design.md), and vertex masses (each segment's mass spread over the
 vertices it dominates, proportionally to their surface area), the HUMOS way.
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 from humos_sim.skeleton import NUM_JOINTS
 
 BODY_DENSITY = 985.0  # kg/m^3, whole-body density used by IPMAN/HUMOS (Tripathi et al. 2023)
-VOXEL_PITCH = 0.01  # m; DESIGN.md: 1 cm gives part volumes within 0.01 % of the mesh volume
+VOXEL_PITCH = 0.01  # m; docs/design.md: 1 cm gives part volumes within 0.01 % of the mesh volume
 _WINDING_ACCURACY = 2.0  # warp's fast-winding-number accuracy parameter (its documented default)
 _QUERY_BATCH = 2_000_000  # voxel centres per warp launch (bounds host memory)
 
@@ -112,7 +112,7 @@ def six_mass_points(mass: np.ndarray, com: np.ndarray, inertia: np.ndarray):
     """Six point masses per segment reproducing its mass, CoM and inertia exactly.
 
     m/6 at com +- d_k e_k along the principal axes e_k, d_k = sqrt(3 S_k / m), with
-    S_k = (I1 + I2 + I3)/2 - I_k the principal second moments (DESIGN.md).
+    S_k = (I1 + I2 + I3)/2 - I_k the principal second moments (docs/design.md).
     Returns positions (N, 6, 3) and masses (N, 6).
     """
     evals, evecs = np.linalg.eigh(inertia)  # columns are the principal axes

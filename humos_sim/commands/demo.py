@@ -24,7 +24,7 @@ QUICK_IDENTITIES = ("adult-female", "heavy-male")
 DEMO_SECONDS = 3.0  # ours: clip length cap, keeps the full demo within ~5 min on 2 cores
 QUICK_SECONDS = 1.0  # ours: CI's demo (< 1 min)
 CROSSCHECK_FPS = 250.0  # the crosscheck CLI's default time base (frames on 2 ms physics steps)
-VIDEO_FPS = 20.0  # the seed's learning frame rate (§4.1): the tracked clips are at 20 fps
+VIDEO_FPS = 20.0  # HUMOS's learning frame rate (§4.1): the tracked clips are at 20 fps
 
 
 def add_arguments(parser) -> None:

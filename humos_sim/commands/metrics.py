@@ -35,7 +35,7 @@ def add_arguments(parser) -> None:
     )
     parser.add_argument(
         "--mass-model", choices=MASS_MODELS, default="vertices",
-        help="ZMP point masses: the mesh vertices (seed §3.4) or the 132 segment mass points",
+        help="ZMP point masses: the mesh vertices (HUMOS §3.4) or the 132 segment mass points",
     )
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
     parser.add_argument("--per-frame", action="store_true", help="add per-frame ZMP and CoP")

@@ -1,6 +1,6 @@
 """``humos-sim retarget``: a motion as performed by another body, with a trained c-VAE.
 
-Encodes MOTION with its source identity and decodes it with the target identity (seed Fig. 2);
+Encodes MOTION with its source identity and decodes it with the target identity (HUMOS Fig. 2);
 writes a humos-sim Motion ``.npz`` at the model's frame rate (20 fps)::
 
     humos-sim retarget deepmimic:walk --identity heavy-male -o walk-heavy.npz

@@ -1,4 +1,4 @@
-"""``humos-sim sample``: motions of an identity decoded from z ~ N(0, I) (seed §3.5)::
+"""``humos-sim sample``: motions of an identity decoded from z ~ N(0, I) (HUMOS §3.5)::
 
     humos-sim sample --identity tall-male -o tall.npz
     humos-sim sample --identity "gender=1,height=0.2" --frames 100 --count 4 -o out.npz   # out-0.npz ...

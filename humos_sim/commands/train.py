@@ -1,4 +1,4 @@
-"""``humos-sim train``: train the HUMOS c-VAE (seed §3.2-3.5) into a run directory.
+"""``humos-sim train``: train the HUMOS c-VAE (HUMOS §3.2-3.5) into a run directory.
 
 Examples::
 

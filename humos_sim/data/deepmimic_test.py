@@ -14,7 +14,7 @@ from humos_sim.errors import InputError
 from humos_sim.skeleton import JOINT_INDEX as J
 from humos_sim.skeleton import MIRROR, PARENTS
 
-# Frame counts of the pybullet 3.2.7 files (rows per clip); 1 810 in all (DESIGN.md).
+# Frame counts of the pybullet 3.2.7 files (rows per clip); 1 810 in all (docs/design.md).
 ROWS = {
     "backflip": 29, "cartwheel": 164, "crawl": 177, "dance_a": 98, "dance_b": 153,
     "getup_facedown": 183, "getup_faceup": 227, "jump": 107, "kick": 47, "punch": 65,

@@ -1,9 +1,9 @@
-"""Network features of a motion (seed §3) and the training clip dataset.
+"""Network features of a motion (HUMOS §3) and the training clip dataset.
 
 Per frame: the root translation (3) and, in the 6D representation of Zhou et al. (first two
 columns of each matrix), the global root orientation followed by the root-relative rotation
 ``R_root^T G_j`` of each other joint j (G_j its world rotation): 3 + 22 x 6 = 135 numbers.
-The seed found root-relative rotations train more stably than parent-relative ones.
+HUMOS found root-relative rotations train more stably than parent-relative ones.
 
 The conversions run on numpy arrays or (batched, on any device, differentiable) torch
 tensors; decoding maps 6D back by Gram-Schmidt.
@@ -179,8 +179,8 @@ def build_clip_dataset(motions, frames: int = 200, fps: float = 20.0, mirror: bo
     """Motions (or specs for ``load_motion``) -> clips of ``frames`` frames at ``fps``.
 
     Per motion: resample to ``fps``; with a ``body``, ground it for that body (and, with
-    ``filter_support``, drop it if it fails the seed's support filter, logged); split into
-    windows of ``frames`` (seed §4.1: T = 200 at 20 fps), padding the last by repeating its
+    ``filter_support``, drop it if it fails HUMOS's support filter, logged); split into
+    windows of ``frames`` (HUMOS §4.1: T = 200 at 20 fps), padding the last by repeating its
     final frame; canonicalise each window to its first frame; add mirrored copies.
     """
     dtype = torch.float32 if dtype is None else dtype

@@ -38,7 +38,7 @@ from humos_sim.data.rotations import shortest_rotation, snap_to_axis
 from humos_sim.errors import InputError
 from humos_sim.skeleton import HEAD_ABOVE_ANKLES_M, JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS, TPOSE_JOINTS
 
-# HumanML3D (Guo et al., CVPR 2022) stores new_joints at 20 fps, as the seed trains (§4.1).
+# HumanML3D (Guo et al., CVPR 2022) stores new_joints at 20 fps, as HUMOS trains (§4.1).
 POSITIONS_FPS = 20.0
 # Joints whose rotation two vectors set: (joint, towards, lateral from, lateral to).
 SPREAD_JOINTS = {"pelvis": ("spine1", "r_hip", "l_hip"), "spine3": ("neck", "r_collar", "l_collar")}

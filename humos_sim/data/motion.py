@@ -31,7 +31,7 @@ from humos_sim.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS
 
 FORMAT = "humos-sim-motion"
 VERSION = 1
-MIN_FRAMES = 2  # issue 3: T >= 2
+MIN_FRAMES = 2  # our choice: a motion needs at least two frames (a velocity)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -263,5 +263,5 @@ def horizontal_root_speed(motion: Motion) -> np.ndarray:
 
 
 def mean_root_speed(motion: Motion) -> float:
-    """Mean horizontal root speed [m/s] (issue 3's sanity figure: walk ~0.98, run ~3.56)."""
+    """Mean horizontal root speed [m/s] (sanity figures of docs/design.md: walk ~0.98, run ~3.56)."""
     return float(horizontal_root_speed(motion).mean())

@@ -18,7 +18,8 @@ from humos_sim.errors import InputError
 # Below this angle (rad) axis-angle conversions use Taylor series: sin(x)/x and
 # (1 - cos x)/x^2 lose all precision near 0 in float64 (our choice, ~ cube root of eps).
 SMALL_ANGLE = 1e-4
-# Rotation matrix checks (issue 3: "orthonormal rotations within 1e-4").
+# Rotation matrices are accepted when orthonormal within this (our choice: far above float64
+# round-off, far below any real rotation error; docs/motion.md).
 ROTATION_TOL = 1e-4
 
 

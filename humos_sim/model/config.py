@@ -33,22 +33,22 @@ ANNY_IDENTITY_DIM = 6  # anny phenotypes: gender, age, muscle, weight, height, p
 
 @dataclasses.dataclass(frozen=True)
 class ModelConfig:
-    """The transformer c-VAE (seed §3.1; TEMOS-style encoder and decoder)."""
+    """The transformer c-VAE (HUMOS §3.1; TEMOS-style encoder and decoder)."""
 
     feature_dim: int = ROOT_FEATURES + ROTATION_6D * NUM_JOINTS
-    """Per-frame motion features: root translation (3) + 6D rotations of the 22 joints (seed §3;
+    """Per-frame motion features: root translation (3) + 6D rotations of the 22 joints (HUMOS §3;
     humos_sim.data.features layout)."""
     identity_dim: int = ANNY_IDENTITY_DIM
     """Identity conditioning vector length: anny phenotypes (6, Identity.vector()); with the SMPL backend betas +
     gender one-hot (e.g. 10 + 3)."""
     identity_proj_dim: int = 64
-    """Width of the linear identity projection concatenated with the motion features (seed §3.2; HUMOS code)."""
+    """Width of the linear identity projection concatenated with the motion features (HUMOS §3.2; HUMOS code)."""
     latent_dim: int = 256
     """Latent size d, also the transformer width (TEMOS: latent_dim = d_model = 256)."""
     encoder_layers: int = 6
-    """Transformer encoder layers (seed §4.1: 6)."""
+    """Transformer encoder layers (HUMOS §4.1: 6)."""
     decoder_layers: int = 6
-    """Transformer decoder layers (seed §4.1: 6)."""
+    """Transformer decoder layers (HUMOS §4.1: 6)."""
     num_heads: int = 4
     """Attention heads (TEMOS: 4)."""
     ff_size: int = 1024
@@ -80,30 +80,30 @@ class ModelConfig:
 
 @dataclasses.dataclass(frozen=True)
 class LossConfig:
-    """Loss weights (seed eq. 9) and the physics variants of the ablations (seed Tab. 3)."""
+    """Loss weights (HUMOS eq. 9) and the physics variants of the ablations (HUMOS Tab. 3)."""
 
     cycle: float = 1.0
-    """λ_cycle: geodesic rotation + smooth-L1 root cycle loss (seed eq. 1-2, 9)."""
+    """λ_cycle: geodesic rotation + smooth-L1 root cycle loss (HUMOS eq. 1-2, 9)."""
     physics: float = 1.0
-    """λ_physics: penetrate + float + slide on M̂_A→B posed on body B (seed §3.3, eq. 9)."""
+    """λ_physics: penetrate + float + slide on M̂_A→B posed on body B (HUMOS §3.3, eq. 9)."""
     dyn: float = 1e-4
-    """λ_dyn: Geman-McClure distance CoP-ZMP (seed eq. 6, 9)."""
+    """λ_dyn: Geman-McClure distance CoP-ZMP (HUMOS eq. 6, 9)."""
     pos_beta: float = 0.01
-    """β (m) of the smooth-L1 root term L_pos (seed eq. 2 writes an L1 norm, its text says smooth L1). torch's
+    """β (m) of the smooth-L1 root term L_pos (HUMOS eq. 2 writes an L1 norm, its text says smooth L1). torch's
     default β = 1 m makes it ½e² for every error under a metre: a 2 cm root error then pulls with 0.02, fifty
     times weaker than the L1 norm, and the decoded root jitters (twice the source's horizontal acceleration at β
     = 1). 1 cm keeps it L1 above a centimetre, smooth below."""
     kl: float = 1e-5
-    """λ_KL: KL of both latents to N(0, I) (seed eq. 7, 9)."""
+    """λ_KL: KL of both latents to N(0, I) (HUMOS eq. 7, 9)."""
     latent: float = 1e-2
-    """λ_E: L1 between z_A and z_A→B (seed eq. 8, 9)."""
+    """λ_E: L1 between z_A and z_A→B (HUMOS eq. 8, 9)."""
     recon: float = 0.0
     """λ_recon: auto-encoding loss of D(z_A, I_A) against M_A (rotation + root, as L_cycle; TEMOS's reconstruction;
-    not in seed eq. 9, 0 = as published). Without it a model trained from scratch can sit at the data's mean
+    not in HUMOS eq. 9, 0 = as published). Without it a model trained from scratch can sit at the data's mean
     pose: the cycle alone has that fixed point."""
     content: float = 0.0
     """λ_content: mean geodesic angle between the joint rotations (root orientation included) of M̂_A→B and M_A
-    (ours, not in seed eq. 9; 0 = as published). The cycle only asks M̂_A→B to encode M_A, not to look like it:
+    (ours, not in HUMOS eq. 9; 0 = as published). The cycle only asks M̂_A→B to encode M_A, not to look like it:
     fine-tuning the demo with λ_physics 10 decoded walks that stand still (root path 0.02 m over 3 s) and still
     cycled back. Retargeting keeps the rotations near the source's (the Simple baseline copies them); the
     physics terms move it off them."""
@@ -130,9 +130,9 @@ class LossConfig:
 
 @dataclasses.dataclass(frozen=True)
 class TargetConfig:
-    """How target identities I_B are drawn (seed §3.2: "a randomly sampled target identity").
+    """How target identities I_B are drawn (HUMOS §3.2: "a randomly sampled target identity").
 
-    Realistic adult anny phenotypes (DESIGN.md: age 2/3 = young adult, 0.5 = adolescent):
+    Realistic adult anny phenotypes (docs/design.md: age 2/3 = young adult, 0.5 = adolescent):
     gender ~ {0, 1} uniformly ('binary') or U(0, 1) ('continuous'); age ~ U(age_low, age_high);
     muscle, weight, height, proportions ~ shape_low + (shape_high - shape_low) * Beta(a, a)
     (a = shape_beta; a = 1 is uniform). A fraction ``shuffle_fraction`` of the targets are instead
@@ -141,11 +141,11 @@ class TargetConfig:
     """
 
     shuffle_fraction: float = 0.5
-    """Fraction of targets taken from the batch's own identities, shuffled (seed §3.2)."""
+    """Fraction of targets taken from the batch's own identities, shuffled (HUMOS §3.2)."""
     gender: Literal["binary", "continuous"] = "binary"
     """anny gender: 'binary' ({0, 1}, 0 = male) or 'continuous' (U(0, 1))."""
     age_low: float = 0.6
-    """Lower bound of the anny age phenotype (adult; 2/3 = young adult, DESIGN.md)."""
+    """Lower bound of the anny age phenotype (adult; 2/3 = young adult, docs/design.md)."""
     age_high: float = 0.75
     """Upper bound of the anny age phenotype."""
     shape_low: float = 0.1
@@ -177,7 +177,7 @@ class TargetConfig:
 
 @dataclasses.dataclass(frozen=True)
 class DataConfig:
-    """Training clips (seed §4.1)."""
+    """Training clips (HUMOS §4.1)."""
 
     source: Literal["deepmimic", "synthetic"] = "deepmimic"
     """'deepmimic' (the vendored DeepMimic clips via humos_sim.data, + AMASS files in ``motions``) or 'synthetic'
@@ -185,20 +185,20 @@ class DataConfig:
     motions: tuple[str, ...] = ()
     """Extra motion specs for humos_sim.data.load_motion (e.g. AMASS .npz)."""
     clip_frames: int = 200
-    """T: frames per training clip (seed §4.1: 200)."""
+    """T: frames per training clip (HUMOS §4.1: 200)."""
     clip_stride: int = 0
     """Frames between the starts of consecutive clips of one motion (0 = clip_frames, no overlap)."""
     fps: float = 20.0
-    """Frame rate of the clips (seed §4.1: 20 fps)."""
+    """Frame rate of the clips (HUMOS §4.1: 20 fps)."""
     mirror: bool = True
-    """Add left-right mirrored copies (seed §4.1)."""
+    """Add left-right mirrored copies (HUMOS §4.1)."""
     synthetic_clips: int = 8
     """Number of procedural clips when source = 'synthetic'."""
     ground: bool = True
-    """Ground each motion on its source body: lowest vertex over the sequence at z = 0 (low mesh; seed §4.1); not
+    """Ground each motion on its source body: lowest vertex over the sequence at z = 0 (low mesh; HUMOS §4.1); not
     for 'synthetic'."""
     support_filter: bool = True
-    """With ground: drop motions failing the seed's support filter (§4.1: feet > 20 cm above ground in some frame);
+    """With ground: drop motions failing HUMOS's support filter (§4.1: feet > 20 cm above ground in some frame);
     of the 20 vendored DeepMimic clips it drops 9 (flips, rolls, get-ups, jump)."""
 
     def validate(self, prefix: str = "data") -> DataConfig:
@@ -212,10 +212,10 @@ class DataConfig:
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation and run bookkeeping (seed §4.1)."""
+    """Optimisation and run bookkeeping (HUMOS §4.1)."""
 
     lr: float = 1e-5
-    """AdamW learning rate, fixed (seed §4.1: 1e-5)."""
+    """AdamW learning rate, fixed (HUMOS §4.1: 1e-5)."""
     weight_decay: float = 0.01
     """AdamW weight decay (torch default 0.01)."""
     betas: tuple[float, float] = (0.9, 0.999)
@@ -223,9 +223,9 @@ class TrainConfig:
     warmup_steps: int = 0
     """Linear learning-rate warm-up steps, then constant (0 = fixed lr as published)."""
     grad_clip: float = 0.0
-    """Clip the global gradient norm to this value (0 = off; not in the seed)."""
+    """Clip the global gradient norm to this value (0 = off; not in HUMOS)."""
     batch_size: int = 60
-    """Global batch size, split over DDP ranks (seed §4.1: 60)."""
+    """Global batch size, split over DDP ranks (HUMOS §4.1: 60)."""
     steps: int = 100_000
     """Default number of optimisation steps (``--steps`` overrides)."""
     checkpoint_every: int = 1000

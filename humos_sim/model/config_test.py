@@ -90,6 +90,6 @@ def test_configs_are_frozen_and_presets_do_not_share_state():
 
 
 def test_demo_small_fits_the_repository_limit():
-    # the shipped checkpoint must stay <= 20 MB of float32 weights (README, demo checkpoint)
+    # our choice: the shipped checkpoint stays a small repository file, <= 20 MB of float32 weights
     n = parameter_count(HumosCVAE(get_config("demo-small").model))
     assert n * 4 < 20e6

@@ -1,16 +1,16 @@
-"""The HUMOS identity-conditioned transformer c-VAE (seed §3.1, Fig. 2).
+"""The HUMOS identity-conditioned transformer c-VAE (HUMOS §3.1, Fig. 2).
 
 Encoder (TEMOS-style, conditioned on identity): the identity vector is projected by a linear
 layer (to ``identity_proj_dim`` = 64) and concatenated with the motion features of every
 frame; a linear layer lifts each frame to the transformer width d; two learned distribution
 tokens (μ, log Σ) are prepended; sinusoidal positional encodings are added (as TEMOS does;
-the seed says "concatenate", the TEMOS code adds); a transformer encoder runs and the two
+HUMOS says "concatenate", the TEMOS code adds); a transformer encoder runs and the two
 token outputs are μ and the log-variance of a diagonal Gaussian. ``z = μ + exp(logvar/2) ε``
 (reparameterisation).
 
 Decoder: T sinusoidal positional encodings are the queries; the memory is two tokens,
 ``[z, W · proj(I_B)]`` (the latent code and the projected target identity lifted to d — the
-seed's "concatenated combination of latent vectors and identity features serves as the
+HUMOS's "concatenated combination of latent vectors and identity features serves as the
 key-value pair"); a transformer decoder and a linear output layer give T frames of motion
 features (root translation + 6D rotations). The identity projection is shared by encoder and
 decoder (one "projected I" in Fig. 2).
@@ -47,7 +47,7 @@ class LatentDistribution:
 
 @dataclasses.dataclass
 class CycleOutput:
-    """Everything one training forward produces (seed Fig. 2)."""
+    """Everything one training forward produces (HUMOS Fig. 2)."""
 
     motion_ab: Tensor
     """[B, T, F] M̂_A→B = D(z_A, I_B)."""
@@ -171,7 +171,7 @@ class HumosCVAE(nn.Module):
 
     def forward(self, features_a: Tensor, identity_a: Tensor, identity_b: Tensor,
                 reconstruct: bool = False) -> CycleOutput:
-        """One self-supervised cycle (seed §3.2): z_A = E(M_A, I_A); M̂_A→B = D(z_A, I_B);
+        """One self-supervised cycle (HUMOS §3.2): z_A = E(M_A, I_A); M̂_A→B = D(z_A, I_B);
         M̂_A→A = D(E(M̂_A→B, I_B), I_A); with ``reconstruct`` also D(z_A, I_A). A single
         forward, so DistributedDataParallel sees every parameter use of the step."""
         frames = features_a.shape[1]

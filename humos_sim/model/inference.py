@@ -1,6 +1,6 @@
 """Using a trained c-VAE: load it, retarget a Motion to an identity, sample motions.
 
-Retargeting (seed Fig. 2, inference): the motion is resampled to the model's frame rate and
+Retargeting (HUMOS Fig. 2, inference): the motion is resampled to the model's frame rate and
 cut into overlapping windows of the training length T; each window is canonicalised
 (first-frame heading and root x, y removed, as in training), encoded with the source identity
 (z = μ unless ``sample``), decoded with the target identity, and moved back to where the
@@ -29,9 +29,9 @@ from humos_sim.model.cvae import HumosCVAE
 from humos_sim.model.weights import read_model_file
 
 DEMO_MODEL_FILE = Path(humos_sim.__file__).parent / "assets" / "humos-demo-small.pt"
-"""Where the shipped demo model lives (``demo-small`` config; issue 8 item 6)."""
+"""Where the shipped demo model lives (``demo-small`` config; README, "The HUMOS model and its demo checkpoint")."""
 CHECKPOINT_ENV = "HUMOS_SIM_CHECKPOINT"  # overrides the default model file
-DEFAULT_SOURCE_PRESET = "adult-male"  # source identity of motions without one (issue 8)
+DEFAULT_SOURCE_PRESET = "adult-male"  # source identity of motions without one (our choice: the default body)
 
 
 def default_model_file() -> Path:
@@ -146,7 +146,7 @@ def retarget(model: HumosCVAE, config: HumosConfig, motion: Motion, target: Iden
 @torch.no_grad()
 def sample(model: HumosCVAE, config: HumosConfig, identity: Identity, frames: int | None = None,
            *, seed: int = 0, count: int = 1) -> list[Motion]:
-    """``count`` motions of ``identity`` decoded from z ~ N(0, I) (seed §3.5)."""
+    """``count`` motions of ``identity`` decoded from z ~ N(0, I) (HUMOS §3.5)."""
     frames = int(frames or config.data.clip_frames)
     if frames < 2:
         raise InputError(f"field 'frames': expected at least 2, got {frames}")

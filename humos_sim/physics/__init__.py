@@ -1,7 +1,7 @@
-"""Differentiable physics terms of HUMOS (seed §3.3-3.4): CoM, ZMP, CoP and the losses.
+"""Differentiable physics terms of HUMOS (HUMOS §3.3-3.4): CoM, ZMP, CoP and the losses.
 
 torch throughout, batched over leading dimensions, float32/float64, CPU and CUDA.
-See docs/CONTRACTS.md (humos_sim.physics) and DESIGN.md (Physics terms).
+See docs/CONTRACTS.md (humos_sim.physics) and docs/design.md (Physics terms).
 """
 
 from humos_sim.physics.cop import center_of_pressure

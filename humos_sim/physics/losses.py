@@ -1,18 +1,18 @@
-"""Differentiable intuitive-physics and dynamic-stability losses (seed §3.3-3.4).
+"""Differentiable intuitive-physics and dynamic-stability losses (HUMOS §3.3-3.4).
 
 Definitions (Z up, ground z = 0, SI units; every term is >= 0):
 
 - ``penetrate``: per frame, the depth of the lowest vertex below the ground,
-  max(-z_min, 0) (seed §3.3 "distance of the lowest vertex below the ground").
+  max(-z_min, 0) (HUMOS §3.3 "distance of the lowest vertex below the ground").
 - ``float_loss``: per frame, the height of the lowest vertex above the ground,
-  max(z_min, 0) (seed §3.3), counted only while the body is within ground-support range,
-  z_min <= SUPPORT_HEIGHT (~25 cm, the range in which seed §3.4 considers a body
+  max(z_min, 0) (HUMOS §3.3), counted only while the body is within ground-support range,
+  z_min <= SUPPORT_HEIGHT (~25 cm, the range in which HUMOS §3.4 considers a body
   supported): frames of a jump or a flip are not pulled down. ``max_height=None``
   counts every frame.
 - ``slide``: per adjacent frame pair and foot joint (ankles and feet,
-  ``humos_sim.skeleton.FOOT_JOINTS``; seed §3.3), the horizontal speed (m/s) of the joint
-  while it is in contact, i.e. below FOOT_CONTACT_HEIGHT in both frames (DESIGN.md).
-- ``dynamic_stability``: per interior frame, Geman-McClure rho(||C_P - Z||) (seed eq. 6),
+  ``humos_sim.skeleton.FOOT_JOINTS``; HUMOS §3.3), the horizontal speed (m/s) of the joint
+  while it is in contact, i.e. below FOOT_CONTACT_HEIGHT in both frames (docs/design.md).
+- ``dynamic_stability``: per interior frame, Geman-McClure rho(||C_P - Z||) (HUMOS eq. 6),
   on frames with ground support (CoP mask) and a defined ZMP.
 
 ``reduction="mean"`` averages the per-frame terms over all frames (and foot joints for
@@ -29,10 +29,10 @@ from humos_sim.physics.pressure import SUPPORT_HEIGHT
 from humos_sim.physics.zmp import zmp
 from humos_sim.skeleton import FOOT_JOINTS
 
-FOOT_CONTACT_HEIGHT = 0.015  # m, DESIGN.md (PhysDiff/HUMOS): foot joint in contact below this
+FOOT_CONTACT_HEIGHT = 0.015  # m, docs/design.md (PhysDiff/HUMOS): foot joint in contact below this
 # Geman-McClure scale sigma of rho(r) = r^2 / (r^2 + sigma^2). Ours: the HUMOS value is not
-# published in the seed and its code was not available; 0.1 m is about half a foot length,
-# so CoP-ZMP gaps beyond a foot are treated as outliers (the robustness of seed eq. 6).
+# published in HUMOS and its code was not available; 0.1 m is about half a foot length,
+# so CoP-ZMP gaps beyond a foot are treated as outliers (the robustness of HUMOS eq. 6).
 GM_SCALE = 0.1  # m
 SLIDE_EPS = 1e-6  # m/s, ours: smooths the speed norm at rest so its gradient stays finite
 REDUCTIONS = ("mean", "none")
@@ -90,7 +90,7 @@ def slide(
     Args:
         joints: ``[..., T, J, 3]`` joint positions in m (SMPL-22 order).
         fps: frame rate.
-        foot_joints: indices of the foot joints (seed §3.3: ankles and feet).
+        foot_joints: indices of the foot joints (HUMOS §3.3: ankles and feet).
         contact_height: a joint is in contact below this height in both frames of a pair.
         reduction: ``"mean"`` or ``"none"`` (``[..., T-1, len(foot_joints)]`` in m/s).
     """
@@ -119,7 +119,7 @@ def dynamic_stability(
     scale: float = GM_SCALE,
     reduction: str = "mean",
 ) -> torch.Tensor:
-    """L_dyn = rho(||C_P - Z||) on active frames (seed eq. 6).
+    """L_dyn = rho(||C_P - Z||) on active frames (HUMOS eq. 6).
 
     Args:
         cop: ``[..., F, 2]`` centre of pressure of the same frames as ``zmp_xy``
@@ -153,7 +153,7 @@ def physics_losses(
         joints: ``[..., T, 22, 3]`` joints (slide).
         fps: frame rate.
         points, masses: the ZMP mass model, ``[..., T, N, 3]`` and ``[..., N]``: the
-            vertices with ``Body.vertex_masses`` (seed §3.4) or the 132 segment mass
+            vertices with ``Body.vertex_masses`` (HUMOS §3.4) or the 132 segment mass
             points (``Body.posed_mass_points``; the same rigid-body ZMP, much cheaper).
         variant, gravity: passed to :func:`humos_sim.physics.zmp`.
         gm_scale: Geman-McClure scale of the dynamic-stability term.

@@ -16,10 +16,10 @@ import math
 
 import torch
 
-COP_W = 30.0  # 1/m, HUMOS code (DESIGN.md): decay of the weight above the ground
-COP_K = 100.0  # 1/m, HUMOS code (DESIGN.md; IPMAN's cop_k): growth of the weight below ground
-COP_SUPPORT_MIN = 5e-4  # HUMOS code (DESIGN.md): no support when the largest weight is below this
-SUPPORT_HEIGHT = math.log(1.0 / COP_SUPPORT_MIN) / COP_W  # = 0.2534 m, seed §3.4 "> 25 cm"
+COP_W = 30.0  # 1/m, HUMOS code (docs/design.md): decay of the weight above the ground
+COP_K = 100.0  # 1/m, HUMOS code (docs/design.md; IPMAN's cop_k): growth of the weight below ground
+COP_SUPPORT_MIN = 5e-4  # HUMOS code (docs/design.md): no support when the largest weight is below this
+SUPPORT_HEIGHT = math.log(1.0 / COP_SUPPORT_MIN) / COP_W  # = 0.2534 m, HUMOS §3.4 "> 25 cm"
 
 
 def pressure_weights(heights: torch.Tensor) -> torch.Tensor:

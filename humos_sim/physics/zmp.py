@@ -1,10 +1,10 @@
-"""Centre of mass and zero-moment point of a body of point masses (seed §3.4, eqs. 3-5).
+"""Centre of mass and zero-moment point of a body of point masses (HUMOS §3.4, eqs. 3-5).
 
 All functions are torch, differentiable, batched over any leading dimensions, and work
 in float32/float64 on CPU and CUDA. Frames are on the third-last axis of point arrays
-(``[..., T, N, 3]``); Z is up and the ground is the plane z = 0 (DESIGN.md, Conventions).
+(``[..., T, N, 3]``); Z is up and the ground is the plane z = 0 (docs/design.md, Conventions).
 
-The ZMP follows DESIGN.md (Physics terms). With n = (0, 0, 1), gravity vector
+The ZMP follows docs/design.md (Physics terms). With n = (0, 0, 1), gravity vector
 g_vec = (0, 0, -g), total mass M, CoM G and its ground projection P::
 
     F   = M (g_vec - a_G)                      inertia + gravity force
@@ -17,7 +17,7 @@ which expands to
     x_zmp = x_G - (M z_G ax_G + Hd_y) / (M (g + az_G))
     y_zmp = y_G - (M z_G ay_G - Hd_x) / (M (g + az_G)).
 
-``variant="humos"`` reproduces the published HUMOS computation: seed eq. 3 as printed,
+``variant="humos"`` reproduces the published HUMOS computation: HUMOS eq. 3 as printed,
 ``Z = P - (n x M)/(F . n)``, evaluated with an upward gravity vector (0, 0, +g). The
 horizontal sign comes out right but the denominator becomes M (g - az_G): it is wrong
 whenever the CoM accelerates vertically and singular at az_G = +g.
@@ -31,7 +31,7 @@ import torch
 
 from humos_sim.constants import GRAVITY
 
-# The published HUMOS code uses the same magnitude here: DESIGN.md reports g_vec = (0, 0, +9.8)
+# The published HUMOS code uses the same magnitude here: docs/design.md reports g_vec = (0, 0, +9.8)
 # for it, which could not be checked against the code (not in the reference index), so the
 # "humos" variant reproduces only its sign error; pass ``gravity=9.8`` to match that report.
 FREE_FALL_FRACTION = 0.05  # ours: F.n below 5 % of body weight counts as (near) free fall

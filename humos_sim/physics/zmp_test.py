@@ -1,4 +1,4 @@
-"""Physics identities of the ZMP (issue 4 acceptance), on synthetic point clouds."""
+"""Physics identities of the ZMP, on synthetic point clouds."""
 
 from __future__ import annotations
 

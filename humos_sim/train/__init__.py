@@ -1,1 +1,1 @@
-"""Training the HUMOS c-VAE: losses (seed eq. 1-9), sampling, checkpoints, DDP, the loop."""
+"""Training the HUMOS c-VAE: losses (HUMOS eq. 1-9), sampling, checkpoints, DDP, the loop."""

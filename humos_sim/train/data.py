@@ -4,10 +4,10 @@ canonicalised, mirrored, features) -> tensors with a source identity per clip.
 ``default_source_identity`` is the hook for the source identity I_A: a motion's own
 ``source_identity`` when it has one (AMASS betas; for the DeepMimic clips the phenotype whose
 skeleton best fits their bone lengths, ``humos_sim.data.deepmimic``), else the adult-male
-preset. Each motion is grounded on that source body and, as in seed §4.1, dropped when it
+preset. Each motion is grounded on that source body and, as in HUMOS §4.1, dropped when it
 fails the support filter (``DataConfig.ground`` / ``support_filter``).
 
-Padding frames (short motions are padded by repeating their last frame, seed §4.1) are kept:
+Padding frames (short motions are padded by repeating their last frame, HUMOS §4.1) are kept:
 they are a body standing still in that pose, a valid motion for every loss term.
 """
 
@@ -86,7 +86,7 @@ def load_training_motions(cfg: DataConfig, seed: int = 0) -> list[Motion]:
 def ground_on_source_bodies(motions: list[Motion], resolution: str = "low",
                             support_filter: bool = True) -> list[Motion]:
     """Each motion grounded on its source identity's body; with ``support_filter``, those
-    failing the seed's support filter (§4.1) are dropped (logged with the reason)."""
+    failing HUMOS's support filter (§4.1) are dropped (logged with the reason)."""
     kept = []
     for motion in motions:
         body = load_body(motion.source_identity, resolution)

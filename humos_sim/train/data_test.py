@@ -1,4 +1,4 @@
-"""Training clips are grounded on their source bodies and pass the seed's support filter."""
+"""Training clips are grounded on their source bodies and pass HUMOS's support filter."""
 
 import numpy as np
 

@@ -2,7 +2,7 @@
 
 Layout (humos_sim.data.features): root translation (3), then per joint the 6D (two first
 columns) of the global root orientation and of the root-relative rotations R_root^T G_j.
-The cycle loss compares those 6D rotations directly (seed eq. 2); the body model needs local
+The cycle loss compares those 6D rotations directly (HUMOS eq. 2); the body model needs local
 rotations, which ``decode`` gives.
 """
 

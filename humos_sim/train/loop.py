@@ -1,4 +1,4 @@
-"""The HUMOS training loop (seed §3.2-3.5, §4.1): one cycle per step, checkpoints, resume, DDP.
+"""The HUMOS training loop (HUMOS §3.2-3.5, §4.1): one cycle per step, checkpoints, resume, DDP.
 
 ``train(config, RunOptions(out_dir=...))`` runs ``options.steps`` optimisation steps
 (counted from the start of the run, so ``--resume`` with the same ``--steps`` finishes the
@@ -61,7 +61,7 @@ METRIC_FIELDS = (
     "step", "epoch", "lr", "total", "cycle", "rot", "pos", "kl", "latent", "recon", "content",
     "physics", "penetrate", "float", "slide", "dyn", "grad_norm", "samples_per_s", "elapsed_s",
 )
-"""Columns of metrics.csv (loss terms as in seed eq. 1-9; blank when a term is off)."""
+"""Columns of metrics.csv (loss terms as in HUMOS eq. 1-9; blank when a term is off)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,7 +171,7 @@ def default_codec() -> FeatureCodec:
 
 
 def learning_rate_factor(warmup_steps: int) -> Callable[[int], float]:
-    """Linear warm-up to 1 over ``warmup_steps``, then constant (seed §4.1: fixed lr)."""
+    """Linear warm-up to 1 over ``warmup_steps``, then constant (HUMOS §4.1: fixed lr)."""
     def factor(step: int) -> float:
         return 1.0 if warmup_steps <= 0 else min(1.0, (step + 1) / warmup_steps)
     return factor

@@ -1,4 +1,4 @@
-"""Acceptance tests of issue 8 on the CPU with the ``tiny`` config (synthetic body and clips)."""
+"""Training acceptance tests on the CPU with the ``tiny`` config (synthetic body and clips)."""
 
 import csv
 import os

@@ -1,6 +1,6 @@
-"""The HUMOS training losses (seed eq. 1-9) on the outputs of one cycle.
+"""The HUMOS training losses (HUMOS eq. 1-9) on the outputs of one cycle.
 
-All reductions are means (over batch, frames and joints), not the sums of seed eq. 2, so the
+All reductions are means (over batch, frames and joints), not the sums of HUMOS eq. 2, so the
 published weights (eq. 9) balance terms independently of T and of the batch size. Every
 term is computed in float32, outside autocast.
 """
@@ -108,7 +108,7 @@ class FeatureCodec:
 
 
 def geodesic_angle(r0: Tensor, r1: Tensor) -> Tensor:
-    """Angle (rad) of R0 R1^T for rotation matrices [..., 3, 3] (seed eq. 2, arccos((tr - 1)/2)).
+    """Angle (rad) of R0 R1^T for rotation matrices [..., 3, 3] (HUMOS eq. 2, arccos((tr - 1)/2)).
 
     Computed as atan2(sin, cos) with sin from the skew part: same value as the arccos,
     but with finite gradients at 0 and π where arccos' derivative blows up.
@@ -127,13 +127,13 @@ def _mean_angle(rot_p: Tensor, rot_t: Tensor, codec: FeatureCodec) -> Tensor:
 
 
 def rotation_loss(pred: Tensor, target: Tensor, codec: FeatureCodec) -> Tensor:
-    """L_rot: mean geodesic angle between the 6D rotations of two feature tensors (seed eq. 2)."""
+    """L_rot: mean geodesic angle between the 6D rotations of two feature tensors (HUMOS eq. 2)."""
     return _mean_angle(codec.split(pred)[1], codec.split(target)[1], codec)
 
 
 def cycle_loss(pred: Tensor, target: Tensor, codec: FeatureCodec,
                pos_beta: float = LossConfig.pos_beta) -> dict[str, Tensor]:
-    """L_cycle = L_rot + L_pos between M̂_A→A and M_A (seed eq. 1-2; means, see module);
+    """L_cycle = L_rot + L_pos between M̂_A→A and M_A (HUMOS eq. 1-2; means, see module);
     L_pos is smooth L1 with β = ``pos_beta`` m (:attr:`LossConfig.pos_beta`)."""
     (root_p, rot_p), (root_t, rot_t) = codec.split(pred), codec.split(target)
     rot = _mean_angle(rot_p, rot_t, codec)
@@ -148,14 +148,14 @@ def kl_to_standard_normal(latent: LatentDistribution) -> Tensor:
 
 
 def latent_l1(a: LatentDistribution, b: LatentDistribution) -> Tensor:
-    """L_E = ||z_A - z_A→B||_1 (seed eq. 8), mean over batch and latent dims."""
+    """L_E = ||z_A - z_A→B||_1 (HUMOS eq. 8), mean over batch and latent dims."""
     return (a.z.float() - b.z.float()).abs().mean()
 
 
 def total_loss(out: CycleOutput, target: Tensor, codec: FeatureCodec, cfg: LossConfig, fps: float,
                bodies: TargetBodies | None, target_vectors: Tensor,
                target_index: Tensor | None) -> tuple[Tensor, dict[str, Tensor]]:
-    """The weighted sum of seed eq. 9 and its terms (detached, for logging).
+    """The weighted sum of HUMOS eq. 9 and its terms (detached, for logging).
 
     The physics and dynamic-stability terms pose M̂_A→B on body B only when their weight is
     non-zero; they see float32 inputs.
@@ -183,12 +183,12 @@ def total_loss(out: CycleOutput, target: Tensor, codec: FeatureCodec, cfg: LossC
 
 def physics_terms(motion_ab: Tensor, codec: FeatureCodec, fps: float, cfg: LossConfig, bodies: TargetBodies,
                   target_vectors: Tensor, target_index: Tensor | None) -> dict[str, Tensor]:
-    """L_physics = penetrate + float + slide and L_dyn of M̂_A→B on body B (seed §3.3-3.4);
-    ZMP over the mesh vertices with their masses (seed §3.4); foot contact relative to each
+    """L_physics = penetrate + float + slide and L_dyn of M̂_A→B on body B (HUMOS §3.3-3.4);
+    ZMP over the mesh vertices with their masses (HUMOS §3.4); foot contact relative to each
     foot joint's rest height on body B (:meth:`TargetBodies.foot_contact_heights`).
 
     L_slide enters as the horizontal foot displacement per frame (m), the finite difference
-    the seed calls the foot joints' velocity, without the 1/Δt: the same unit as penetrate
+    HUMOS calls the foot joints' velocity, without the 1/Δt: the same unit as penetrate
     and float, which eq. 9 weighs equally. In m/s (20× larger at 20 fps) it outweighs the
     float a body pays to lift its feet out of contact, and training learns to hover: the tiny
     overfit (``loop_test.py``) then floats a short body 8 cm and sinks a tall one 14 cm.

@@ -115,7 +115,7 @@ class Targets:
 
 
 class TargetSampler:
-    """Draws I_B for a batch (seed §3.2): from a bank of K pre-built bodies when one is given
+    """Draws I_B for a batch (HUMOS §3.2): from a bank of K pre-built bodies when one is given
     (indices uniform in [0, K)); otherwise a ``shuffle_fraction`` of the batch's own source
     identities, shuffled, and the rest from the adult distribution of :class:`TargetConfig`."""
 

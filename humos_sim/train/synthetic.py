@@ -5,7 +5,7 @@ rigid box (8 vertices) around its joint on an approximate SMPL rest skeleton sca
 identity's height phenotype, posed with the body stage's forward kinematics and skinning
 (``humos_sim.body.model.skin``); mass grows with the weight phenotype. Bodies of different
 identities differ in leg length, so a motion copied onto another body penetrates or floats —
-the signal the physics terms train on (seed §3.3). ``SyntheticBank`` offers the same bodies
+the signal the physics terms train on (HUMOS §3.3). ``SyntheticBank`` offers the same bodies
 through the bank interface of ``humos_sim.body.BatchPoser``.
 
 ``synthetic_motions`` are procedural walks (hip/knee/shoulder swings, forward root motion,
@@ -39,7 +39,7 @@ HEIGHT_SCALE = (0.85, 1.15)  # body scale at height phenotype 0 and 1 (ours; ann
 MASS_RANGE = (50.0, 100.0)  # kg at weight phenotype 0 and 1 (ours)
 HEIGHT_INDEX = ANNY_FIELDS.index("height")
 WEIGHT_INDEX = ANNY_FIELDS.index("weight")
-WALK_SPEED = 1.0  # m/s, forward (-Y) speed of the synthetic walk (DESIGN.md: walk ≈ 0.98 m/s)
+WALK_SPEED = 1.0  # m/s, forward (-Y) speed of the synthetic walk (docs/design.md: walk ≈ 0.98 m/s)
 
 
 class SyntheticPoser:
