@@ -422,15 +422,17 @@ def add_set_argument(parser: argparse.ArgumentParser, cls: type, covered: Iterab
 
 
 def from_args(base: T, args: argparse.Namespace, flags: Mapping[str, str],
-              named: Mapping[str, str] | None = None, aliases: Mapping[str, str] | None = None) -> T:
-    """``base`` with the values of the flags :func:`add_flags` made, then the ``--set``
-    modifiers, validated. An error on a field a flag sets names the flag too (``named``: more
-    field -> flag names, for fields the command fills from flags of its own)."""
+              named: Mapping[str, str] | None = None, aliases: Mapping[str, str] | None = None,
+              use_set: bool = True) -> T:
+    """``base`` with the values of the flags :func:`add_flags` made, then (``use_set``: unless
+    ``--set`` belongs to another configuration) the ``--set`` modifiers, validated. An error on a
+    field a flag sets names the flag too (``named``: more field -> flag names, for fields the
+    command fills from flags of its own)."""
     config = base
     for where, flag in flags.items():
         config = set_field(config, where, getattr(args, _dest(flag)))
     try:
-        config = apply_overrides(config, getattr(args, "overrides", None) or (), aliases)
+        config = apply_overrides(config, (getattr(args, "overrides", None) or ()) if use_set else (), aliases)
         return config.validate()  # type: ignore[attr-defined]
     except ConfigError as exc:
         flag = {**flags, **(named or {})}.get(exc.field)

@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     base = RunOptions(out_dir=Path(args.out or "."),
                       time_limit_s=None if args.time_limit is None else 60.0 * args.time_limit)
-    options = from_args(base, args, FLAGS, named={"time_limit_s": "--time-limit"})
+    options = from_args(base, args, FLAGS, named={"time_limit_s": "--time-limit"}, use_set=False)  # --set: config
 
     import logging  # noqa: PLC0415
 
