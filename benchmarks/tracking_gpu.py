@@ -1,6 +1,6 @@
 """GPU tracking throughput (MuJoCo Warp) vs a bare ``mujoco_warp.step`` and the CPU rollout.
 
-In one run, on one warp device (issue 9):
+In one run, on one warp device:
 
 1. memory: device bytes one world takes (MJWarp Data + batched model rows, measured) plus its
    inputs/outputs for a ``--duration`` s clip, and the worlds one batch can hold;
@@ -204,7 +204,8 @@ def breakdown(reports: list, wall: float) -> str:
     the wall time with the rest (mostly waiting for the worker's last evaluations)."""
     device = sum(r.seconds + r.copy_seconds for r in reports)
     parts = {"build": sum(r.build_seconds for r in reports), "inputs": sum(r.input_seconds for r in reports),
-             "launch": sum(r.launch_seconds for r in reports), "waiting on device": sum(r.wait_seconds for r in reports),
+             "launch": sum(r.launch_seconds for r in reports),
+             "waiting on device": sum(r.wait_seconds for r in reports),
              "outputs": sum(r.output_seconds for r in reports)}
     parts["rest"] = wall - sum(parts.values())
     phases = {}

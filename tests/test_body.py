@@ -1,9 +1,10 @@
-"""Acceptance of the body model and the mass model (issue 2)."""
+"""Acceptance of the body model and the mass model."""
 
 import numpy as np
 import torch
 import trimesh
 
+from eval.metrics import foot_skating
 from humos_sim.body import PRESETS, load_body
 from humos_sim.body.model import Body
 from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES, MIRROR
@@ -12,7 +13,7 @@ from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES, MIRROR
 DE_LEVA = {
     "thigh": (14.16, 14.78), "shank": (4.33, 4.81), "trunk": (43.46, 42.57), "head_neck": (6.94, 6.68),
 }
-TOLERANCE_POINTS = 5.0  # "within a few points" (issue 2); skinning puts the buttocks in the pelvis
+TOLERANCE_POINTS = 5.0  # our acceptance bound, "within a few points"; skinning puts the buttocks in the pelvis
 
 
 def _frac(body, names):
@@ -131,8 +132,6 @@ def test_joint_names_order():
 def test_legs_vertical_and_foot_contact_relative_to_rest(adult_male_body):
     """The rest legs are vertical (hip over ankle), and the foot joints count as touching the
     ground at their rest height but not 2 cm higher (eval.metrics, physics.slide)."""
-    from eval.metrics import foot_skating
-
     j = adult_male_body.rest_joints
     for side in ("l", "r"):
         hip, ankle = j[JOINT_INDEX[f"{side}_hip"]], j[JOINT_INDEX[f"{side}_ankle"]]

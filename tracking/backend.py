@@ -87,7 +87,7 @@ def resolve_backend(name: str) -> str:
 
     if not torch.cuda.is_available():
         return "mujoco"
-    from tracking.warp.options import select_backend  # noqa: PLC0415  (imports warp)
+    from tracking.warp.options import cuda_available  # noqa: PLC0415  (imports warp)
 
-    return select_backend(name)
+    return "warp" if cuda_available() else "mujoco"
 

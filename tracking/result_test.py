@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+from typing import Any
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ CLI_KEYS = ["motion", "identity", "success", "failure_reason", "time_to_fall_s",
 
 
 def _result(success: bool = True) -> TrackResult:
-    fields = {f.name: 1.5 for f in dataclasses.fields(ClipMetrics)}
+    fields: dict[str, Any] = {f.name: 1.5 for f in dataclasses.fields(ClipMetrics)}
     fields.update(success=success, failure_reason="" if success else "fell", frames_evaluated=3,
                   time_to_fall_s=None if success else 0.25, mpjpe_mm=float("nan") if not success else 12.0)
     rng = np.random.default_rng(0)

@@ -193,12 +193,14 @@ def _prepare_in_worker(item: tuple) -> tuple[str, dict, np.ndarray | None]:
     return motion.name, without_step_velocity(ref), ff
 
 
-def track(items: Sequence[tuple], config: TrackConfig | None = None, *, backend: str = "auto",
+def track(items: Sequence[tuple], config: TrackConfig | None = None, *, backend: str | Backend = "auto",
           progress: Progress | None = None) -> list[TrackResult]:
     """Track every (motion, identity) pair; returns one ``TrackResult`` per item, in order.
 
     ``motion``: anything ``humos_sim.data.load_motion`` takes (a Motion, ``deepmimic:walk``, a
     path); ``identity``: an Identity or anything ``Identity.parse`` takes. Bodies and models are
-    built once per identity. ``progress(n)`` is called as items finish.
+    built once per identity. ``backend``: a name of ``tracking.backend.BACKENDS`` or a backend
+    made beforehand (e.g. ``tracking.warp.WarpBackend(WarpOptions(device="cpu"))``).
+    ``progress(n)`` is called as items finish.
     """
     return Tracker(config, backend).track(items, progress)

@@ -1,6 +1,6 @@
 """Fit an anny identity to a skeleton: the phenotype whose bone lengths best match.
 
-Used to give unlabelled mocap (the DeepMimic clips) a source body (issue 8). Bone lengths
+Used to give unlabelled mocap (the DeepMimic clips) a source body. Bone lengths
 do not depend on the pose, so anny's rest (A-pose) bone heads are compared directly. The
 search is a grid over the phenotypes that set the skeleton (gender, height, proportions;
 age fixed to a young adult, muscle and weight left at 0.5, which barely move the bones),
@@ -14,6 +14,7 @@ import itertools
 import numpy as np
 import torch
 
+from humos_sim.body.anny_backend import SMPL_TO_ANNY, anny_model
 from humos_sim.body.identity import ADULT_AGE, Identity
 from humos_sim.skeleton import JOINT_INDEX, JOINT_NAMES
 
@@ -38,8 +39,6 @@ def bone_lengths(joints: np.ndarray) -> np.ndarray:
 
 def _anny_joints(candidates: list[dict[str, float]]) -> np.ndarray:
     """Rest SMPL-22 joints (B, 22, 3) of anny bodies, one batched forward pass."""
-    from humos_sim.body.anny_backend import SMPL_TO_ANNY, anny_model  # noqa: PLC0415
-
     model = anny_model("full")
     phen = {k: torch.tensor([c[k] for c in candidates], dtype=torch.float64) for k in candidates[0]}
     with torch.no_grad():

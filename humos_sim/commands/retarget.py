@@ -1,6 +1,6 @@
 """``humos-sim retarget``: a motion as performed by another body, with a trained c-VAE.
 
-Encodes MOTION with its source identity and decodes it with the target identity (seed Fig. 2);
+Encodes MOTION with its source identity and decodes it with the target identity (HUMOS Fig. 2);
 writes a humos-sim Motion ``.npz`` at the model's frame rate (20 fps)::
 
     humos-sim retarget deepmimic:walk --identity heavy-male -o walk-heavy.npz
@@ -38,10 +38,9 @@ def run(args: argparse.Namespace) -> int:
     import torch  # noqa: PLC0415
 
     from humos_sim.body.identity import Identity  # noqa: PLC0415
+    from humos_sim.commands.sample import check_device, check_output  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.model.inference import load_model, retarget  # noqa: PLC0415
-
-    from humos_sim.commands.sample import check_device, check_output  # noqa: PLC0415
 
     check_output(args.output)
     check_device(args.device)

@@ -1,4 +1,4 @@
-"""``humos-sim sample``: motions of an identity decoded from z ~ N(0, I) (seed §3.5)::
+"""``humos-sim sample``: motions of an identity decoded from z ~ N(0, I) (HUMOS §3.5)::
 
     humos-sim sample --identity tall-male -o tall.npz
     humos-sim sample --identity "gender=1,height=0.2" --frames 100 --count 4 -o out.npz   # out-0.npz ...
@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+
+import torch
 
 from humos_sim.errors import InputError
 
@@ -32,8 +34,6 @@ def check_output(path: Path) -> None:
 
 
 def check_device(device: str) -> None:
-    import torch  # noqa: PLC0415
-
     if device == "cuda" and not torch.cuda.is_available():
         raise InputError("--device cuda: no CUDA device is available")
 

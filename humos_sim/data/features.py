@@ -1,9 +1,9 @@
-"""Network features of a motion (seed §3) and the training clip dataset.
+"""Network features of a motion (HUMOS §3) and the training clip dataset.
 
 Per frame: the root translation (3) and, in the 6D representation of Zhou et al. (first two
 columns of each matrix), the global root orientation followed by the root-relative rotation
 ``R_root^T G_j`` of each other joint j (G_j its world rotation): 3 + 22 x 6 = 135 numbers.
-The seed found root-relative rotations train more stably than parent-relative ones.
+HUMOS found root-relative rotations train more stably than parent-relative ones.
 
 The conversions run on numpy arrays or (batched, on any device, differentiable) torch
 tensors; decoding maps 6D back by Gram-Schmidt.
@@ -15,17 +15,16 @@ import dataclasses
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
+import torch
 
+from humos_sim.data import preprocess
+from humos_sim.data.load import load_motion
 from humos_sim.data.motion import Motion, global_rotations, local_rotations, write_atomic
 from humos_sim.data.rotations import array_module, matrix_to_rotation_6d, rotation_6d_to_matrix
 from humos_sim.errors import InputError
 from humos_sim.skeleton import NUM_JOINTS
-
-if TYPE_CHECKING:
-    import torch
 
 ROOT_DIM = 3
 ROT_DIM = 6
@@ -180,14 +179,10 @@ def build_clip_dataset(motions, frames: int = 200, fps: float = 20.0, mirror: bo
     """Motions (or specs for ``load_motion``) -> clips of ``frames`` frames at ``fps``.
 
     Per motion: resample to ``fps``; with a ``body``, ground it for that body (and, with
-    ``filter_support``, drop it if it fails the seed's support filter, logged); split into
-    windows of ``frames`` (seed §4.1: T = 200 at 20 fps), padding the last by repeating its
+    ``filter_support``, drop it if it fails HUMOS's support filter, logged); split into
+    windows of ``frames`` (HUMOS §4.1: T = 200 at 20 fps), padding the last by repeating its
     final frame; canonicalise each window to its first frame; add mirrored copies.
     """
-    import torch
-
-    from humos_sim.data import load_motion, preprocess
-
     dtype = torch.float32 if dtype is None else dtype
     clips, names, identities = [], [], []
     for item in motions:

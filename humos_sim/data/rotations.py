@@ -11,13 +11,15 @@ autograd and device); the others are numpy only (data preprocessing runs on the 
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from humos_sim.errors import InputError
 
 # Below this angle (rad) axis-angle conversions use Taylor series: sin(x)/x and
 # (1 - cos x)/x^2 lose all precision near 0 in float64 (our choice, ~ cube root of eps).
 SMALL_ANGLE = 1e-4
-# Rotation matrix checks (issue 3: "orthonormal rotations within 1e-4").
+# Rotation matrices are accepted when orthonormal within this (our choice: far above float64
+# round-off, far below any real rotation error; docs/motion.md).
 ROTATION_TOL = 1e-4
 
 
@@ -25,7 +27,6 @@ def array_module(x):
     """The array module ``x`` belongs to: numpy, or torch for a tensor."""
     if isinstance(x, np.ndarray) or np.isscalar(x):
         return np
-    import torch
 
     return torch
 

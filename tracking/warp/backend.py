@@ -35,7 +35,6 @@ import numpy as np
 from tracking.controller import TrackConfig
 from tracking.planning import model_signature, plan_calls
 from tracking.result import TrackResult
-from tracking.tracker import Tracker
 from tracking.types import Cost, Job, Prepared, Progress, Trajectory, jobs_of
 from tracking.warp.engine import Engine, Launched
 from tracking.warp.inputs import batch_inputs
@@ -149,8 +148,8 @@ class WarpBackend:
             errors = [outputs[name] for name in ("joint_error", "relative_error", "hinge_error")]
             diverged, touch = outputs["diverged"], outputs["touch"]
             groups: dict[tuple, list[int]] = {}
-            for w, i in enumerate(idx):
-                groups.setdefault(plans[i].shape_key, []).append(w)
+            for world, i in enumerate(idx):
+                groups.setdefault(plans[i].shape_key, []).append(world)
             pieces = [(key, worlds[start:start + _YIELD_WORLDS]) for key, worlds in groups.items()
                       for start in range(0, len(worlds), _YIELD_WORLDS)]
             for (nstep, nwindow), worlds in pieces:
@@ -195,9 +194,9 @@ class WarpBackend:
             nslot = max(len(plans[i].edges) for i in members) if plans else 1
             nwindow = max(len(plans[i].frame_steps) for i in members) if plans else 1
             layout = plans[members[0]].layout if plans else None
-            key = (tree_keys[id(template)], jobs[members[0]].control_spec, tuple(fields), nstep_max, nframe,
+            engine_key = (tree_keys[id(template)], jobs[members[0]].control_spec, tuple(fields), nstep_max, nframe,
                    nslot, nwindow, ncontrol, qfrc, mode, len(members))
-            engine = self._cached_engine(key)
+            engine = self._cached_engine(engine_key)
             options = self.options if engine is None else engine.options
             for doubling in range(_MAX_BUFFER_DOUBLINGS + 1):
                 build = 0.0
@@ -295,11 +294,3 @@ class WarpBackend:
                 future.result()
         return results  # type: ignore[return-value]  # every item was in one batch
 
-
-def track(items: Sequence[tuple], config: TrackConfig | None = None, *, options: WarpOptions | None = None,
-          progress: Progress | None = None, backend: WarpBackend | None = None) -> list[TrackResult]:
-    """``tracking.track`` on MuJoCo Warp with these ``options`` (or on ``backend``): one
-    ``TrackResult`` per (motion, identity) pair, in order, through the device-reduced path."""
-    config = (config or TrackConfig()).validate()
-    runner = backend or WarpBackend(options, max_speed=config.max_speed)
-    return Tracker(config, runner).track(items, progress)

@@ -14,6 +14,7 @@ import warp as wp
 import tracking.warp as tw
 from humos_sim.data import load_motion
 from humos_sim.errors import InputError
+from tracking.backend import resolve_backend
 from tracking.controller import TrackConfig, build_model
 from tracking.metrics import evaluate
 from tracking.mujoco_backend import MujocoBackend
@@ -71,12 +72,12 @@ def runs(adult_male_body):
                 backend=backend)
 
 
-def test_select_backend():
-    assert tw.select_backend("mujoco") == "mujoco"
-    assert tw.select_backend("warp") == "warp"
-    assert tw.select_backend("auto") == ("warp" if wp.get_cuda_device_count() > 0 else "mujoco")
+def test_resolve_backend():
+    assert resolve_backend("mujoco") == "mujoco"
+    assert resolve_backend("warp") == "warp"
+    assert resolve_backend("auto") == ("warp" if wp.get_cuda_device_count() > 0 else "mujoco")
     with pytest.raises(InputError, match="backend"):
-        tw.select_backend("gpu")
+        resolve_backend("gpu")
 
 
 def test_identities_batched_in_one_model(runs):
@@ -177,7 +178,7 @@ def test_soft_vertical_assist_matches_the_cpu_backend(adult_male_body):
     figures (warp's CPU device; measured over the whole 1.27 s walk: within 1e-5 mm / 1e-4 % BW)."""
     config = TrackConfig(assist=True, assist_vertical_timeconst=0.2)
     items = [(_clip(DURATION), "adult-male")]
-    warp, = tw.track(items, config, options=tw.WarpOptions(device="cpu"))
+    warp, = track(items, config, backend=tw.WarpBackend(tw.WarpOptions(device="cpu"), max_speed=config.max_speed))
     cpu, = track(items, config, backend="mujoco")
     assert warp.config["assist_vertical_timeconst"] == 0.2 and warp.metrics.success
     assert abs(warp.metrics.mpjpe_mm - cpu.metrics.mpjpe_mm) < MPJPE_TOL_MM

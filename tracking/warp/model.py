@@ -36,7 +36,8 @@ SDF and mesh collisions (mujoco_warp collision_sdf.py), and the humanoid's geoms
 
 def model_fields() -> tuple[list[str], list[str]]:
     """(batchable, shared) names of MJWarp Model array fields that MjModel also has."""
-    batchable, shared = [], []
+    batchable: list[str] = []
+    shared: list[str] = []
     for f in dataclasses.fields(types.Model):
         if not warp_util.is_array_spec(f.type):
             continue

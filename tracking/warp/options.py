@@ -1,4 +1,4 @@
-"""How the MuJoCo Warp backend runs (``WarpOptions``) and whether it can (``select_backend``).
+"""How the MuJoCo Warp backend runs (``WarpOptions``) and whether it can (``cuda_available``).
 
 ``WarpOptions`` goes into ``tracking.warp.backend.WarpBackend``: the warp device, batch size
 limits, contact and constraint buffers per world, CUDA graph capture.
@@ -10,17 +10,13 @@ import dataclasses
 
 import warp as wp
 
-from humos_sim.errors import InputError
-from tracking.backend import resolve_backend
+from humos_sim import options
 
 
-def select_backend(name: str) -> str:
-    """The tracking backend ``name`` stands for: "auto" is "warp" when warp sees a CUDA device,
-    else "mujoco"; "mujoco" and "warp" are themselves."""
-    if name != "auto":
-        return resolve_backend(name)  # validates the name
+def cuda_available() -> bool:
+    """Whether warp sees a CUDA device (``tracking.backend.resolve_backend``'s "auto")."""
     _init_warp()
-    return "warp" if wp.get_cuda_device_count() > 0 else "mujoco"
+    return wp.get_cuda_device_count() > 0
 
 
 def _init_warp() -> None:
@@ -52,15 +48,12 @@ class WarpOptions:
     cuda_graph: bool = True
     """Capture the step loop in a CUDA graph on CUDA devices (False: launch step by step)."""
 
-    def validate(self) -> "WarpOptions":
-        if self.max_worlds is not None and (not isinstance(self.max_worlds, int) or self.max_worlds < 1):
-            raise InputError(f"option 'max_worlds': expected None or an integer >= 1, got {self.max_worlds!r}")
-        if not 0 < self.memory_fraction <= 1:
-            raise InputError(f"option 'memory_fraction': expected a number in (0, 1], got {self.memory_fraction!r}")
-        for name in ("nconmax", "njmax", "graph_steps"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise InputError(f"option {name!r}: expected an integer >= 1, got {value!r}")
+    def validate(self, prefix: str = "") -> WarpOptions:
+        options.check_types(self, prefix)
+        for name in ("max_worlds", "nconmax", "njmax", "graph_steps"):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
+                raise options.bad_value(options.path(prefix, name), "an integer >= 1", getattr(self, name))
+        options.in_range(self, "memory_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
         return self
 
     def resolved_device(self) -> str:

@@ -229,8 +229,8 @@ def _evaluate_chunk(prepared: Sequence[Prepared], reduced: Reduced, config: Trac
     if assisted:
         whole = end == nstep
         p95[whole] = tm.percentile(np.ascontiguousarray(scalars[whole, :, 3:5].transpose(0, 2, 1)), tm.P95)
-        for k in np.flatnonzero(~whole & (end > 0)):
-            p95[k] = tm.percentile(scalars[k, :end[k], 3:5].T, tm.P95)
+        for row in np.flatnonzero(~whole & (end > 0)):
+            p95[row] = tm.percentile(scalars[row, :end[row], 3:5].T, tm.P95)
     else:
         means_per_step[:, 3:5] = 0.0
     empty = end == 0

@@ -14,7 +14,9 @@ NQ = 3  # any width: the plan only carries the reference configuration
 
 def _plan(frame_steps, nstep: int) -> FramePlan:
     frame_steps = np.asarray(frame_steps)
-    return FramePlan(frame_steps=frame_steps, layout=None, ref_qpos=np.zeros((len(frame_steps), NQ)), nstep=nstep)
+    # the windows never read the layout, so none is built
+    return FramePlan(frame_steps=frame_steps, layout=None,  # type: ignore[arg-type]
+                     ref_qpos=np.zeros((len(frame_steps), NQ)), nstep=nstep)
 
 
 @pytest.mark.parametrize(("frame_steps", "nstep"), [
