@@ -194,8 +194,8 @@ class WarpBackend:
             nslot = max(len(plans[i].edges) for i in members) if plans else 1
             nwindow = max(len(plans[i].frame_steps) for i in members) if plans else 1
             layout = plans[members[0]].layout if plans else None
-            engine_key = (tree_keys[id(template)], jobs[members[0]].control_spec, tuple(fields), nstep_max, nframe,
-                   nslot, nwindow, ncontrol, qfrc, mode, len(members))
+            engine_key = (tree_keys[id(template)], jobs[members[0]].control_spec, tuple(fields), nstep_max,
+                          nframe, nslot, nwindow, ncontrol, qfrc, mode, len(members))
             engine = self._cached_engine(engine_key)
             options = self.options if engine is None else engine.options
             for doubling in range(_MAX_BUFFER_DOUBLINGS + 1):
@@ -236,7 +236,7 @@ class WarpBackend:
                     if flight is not None:  # an overflow, or the caller stopped: let it finish first
                         engine.wait(flight[1])
                 if len(done) == len(members):
-                    self._engine_cache = (key, engine)
+                    self._engine_cache = (engine_key, engine)
                     break
                 engine = None  # releases the overflowed engine before the larger one is planned
                 members = [i for i in members if i not in set(done)]
