@@ -1,0 +1,400 @@
+"""Physics projection: a training-free sampling controller for unassisted tracking.
+
+Open-loop PD tracking (``tracking.controller``) falls after about a second on most clips, real
+mocap included, so its verdict does not separate plausible from implausible motion. Projection
+searches, for the same humanoid, actuators, torque limits and timestep (``TrackConfig`` with
+``assist=False``), offsets to the PD targets that keep the body on the reference: the
+projected motion is the closest motion (under the cost below) this body can actually perform.
+
+Method (receding-horizon annealed MPPI, docs/projection.md): the offsets live on control knots
+every ``knot_s`` seconds and are linearly interpolated per physics step, added to the open-loop
+controls ``control_sequence`` (PD targets, plus the inverse-dynamics feed-forward when on). Each
+planning step looks ``horizon_s`` ahead from the committed state: ``iterations`` rounds of
+``samples`` Gaussian offsets around the current mean (sample 0 is the mean itself; sigma per
+joint group, shrinking by ``sigma_decay`` per round), rolled out in one batch by the backend
+(``run(jobs) -> trajectories``), scored, and the mean replaced by the softmax-weighted mean of the
+best ``elite_fraction``. Then the first knot interval is committed and the plan shifts by one
+knot (warm start). Committed pieces are stepped from the committed ``MjData`` itself (its
+``qacc_warmstart`` included), so on CPU they are bit-exactly one open-loop rollout of the final
+controls from the clip's initial state: the result is that rollout's ``TrackResult``, computed by
+``Tracker.run``, the same path ``track`` takes (metrics identical by construction).
+
+Cost of a sample (per evaluated step every ``cost_every_steps``, averaged over the horizon):
+(mean joint position error / ``joint_scale_m``)^2 + (CoM error / ``com_scale_m``)^2 + (root position
+error / ``root_scale_m``)^2 + (root orientation error / ``orientation_scale_rad``)^2 +
+``hinge_weight`` (RMS hinge error / ``hinge_scale_rad``)^2, plus ``effort_weight`` times the mean
+squared offset in units of the first round's sigma, plus ``fall_cost`` for a non-foot floor
+contact or a mean joint error above ``TrackConfig.fall_error_m`` (track's own fall rules), and
+``fall_cost`` squared for a non-finite state (divergence).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from humos_sim.data.motion import forward_kinematics, global_rotations
+from humos_sim.errors import InputError
+from humos_sim.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS
+from mjcf.convert import qpos_to_rotations
+from mjcf.humanoid import BODY_ORDER, JOINT_GROUP
+from tracking.controller import TrackConfig
+from tracking.rollout import Job, Prepared, Tracker
+
+GROUPS = ("legs", "torso", "arms", "wrists")
+"""Joint groups with their own sampling sigma (``mjcf.humanoid.JOINT_GROUP``)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ProjectionConfig:
+    """How the control search runs (defaults measured on the vendored clips, docs/projection.md)."""
+
+    samples: int = 64
+    """Rollouts per round (N); sample 0 is the current mean."""
+    iterations: int = 3
+    """Rounds per planning step (annealing: sigma shrinks by ``sigma_decay`` each round)."""
+    knot_s: float = 0.1
+    """Control knot spacing (s); offsets are linear between knots (SAMCON's 0.1 s pieces)."""
+    horizon_s: float = 0.4
+    """Look-ahead of one planning step (s), a multiple of ``knot_s``; one knot is committed."""
+    sigma_rad: tuple[float, float, float, float] = (0.15, 0.1, 0.1, 0.05)
+    """First-round standard deviation of the PD-target offsets (rad) per group of ``GROUPS``:
+    legs, torso, arms, wrists (our choice: ~0.1 rad moves a leg's target by ~80 N m at kp=800)."""
+    sigma_decay: float = 0.5
+    """Sigma multiplier per round (annealed MPPI, DIAL-MPC)."""
+    elite_fraction: float = 0.1
+    """Share of the samples the mean is computed from (top-10 % softmax as in SPIDER)."""
+    temperature: float = 3.0
+    """Inverse temperature of the softmax over the elites, in units of their cost spread."""
+    cost_every_steps: int = 10
+    """Physics steps between evaluated states of a sample (20 ms at 2 ms)."""
+    joint_scale_m: float = 0.05
+    com_scale_m: float = 0.05
+    root_scale_m: float = 0.05
+    orientation_scale_rad: float = 0.1
+    hinge_scale_rad: float = 0.1
+    hinge_weight: float = 0.1
+    effort_weight: float = 0.1
+    fall_cost: float = 1.0e3
+    """Cost scales and weights (our choice: errors of ~5 cm / ~6 deg cost 1, a fall dominates)."""
+    seed: int = 0
+    """Seed of the sampling noise (each clip draws from its own generator of this seed)."""
+
+    def validate(self) -> "ProjectionConfig":
+        for name in ("samples", "iterations", "cost_every_steps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise InputError(f"option {name!r}: expected an integer >= 1, got {value!r}")
+        for name in ("knot_s", "horizon_s", "sigma_decay", "temperature", "joint_scale_m", "com_scale_m",
+                     "root_scale_m", "orientation_scale_rad", "hinge_scale_rad", "fall_cost"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise InputError(f"option {name!r}: expected a positive number, got {value!r}")
+        for name in ("hinge_weight", "effort_weight"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+                raise InputError(f"option {name!r}: expected a number >= 0, got {value!r}")
+        if not 0 < self.elite_fraction <= 1:
+            raise InputError(f"option 'elite_fraction': expected a number in (0, 1], got {self.elite_fraction!r}")
+        if len(self.sigma_rad) != len(GROUPS) or not all(s >= 0 for s in self.sigma_rad):
+            raise InputError(f"option 'sigma_rad': expected {len(GROUPS)} numbers >= 0 ({', '.join(GROUPS)}), "
+                             f"got {self.sigma_rad!r}")
+        ratio = self.horizon_s / self.knot_s
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise InputError(f"option 'horizon_s': expected a multiple (>= 1) of knot_s={self.knot_s:g} s, "
+                             f"got {self.horizon_s!r}")
+        return self
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Plan:
+    """What the search produced for one clip."""
+
+    control: np.ndarray
+    """(nstep, ncontrol) optimised controls, ``control_spec`` layout."""
+    knot_offsets: np.ndarray
+    """(nknot, 63) PD-target offsets (rad) at the knots (knot k at step min(k K, nstep))."""
+    knot_steps: np.ndarray
+    """(nknot,) physics step of each knot."""
+    committed_state: np.ndarray
+    """(nknot, nstate) mjSTATE_FULLPHYSICS of the committed simulation at each knot."""
+    rollouts: int
+    """Sample rollouts run by the search."""
+    physics_steps: int
+    """Physics steps of the sample rollouts plus the committed steps."""
+    wall_s: float
+    """Wall-clock seconds of the search (a batch's time shared over its clips by physics steps)."""
+    stopped_step: int | None
+    """Step at which the committed simulation fell and the search stopped (controls are the
+    open-loop ones after it), None when it searched to the end."""
+
+
+# ---- data in: kinematics of the cost -------------------------------------------------------------
+@dataclasses.dataclass(frozen=True, eq=False)
+class Kinematics:
+    """Batched forward kinematics of one humanoid from qpos: SMPL joints and whole-body CoM."""
+
+    rest_joints: np.ndarray
+    """(22, 3) world joint positions at rest (qpos of zeros, pelvis at the origin)."""
+    com_offset: np.ndarray
+    """(22, 3) each segment's CoM relative to its joint, at rest."""
+    mass: np.ndarray
+    """(22,) segment masses (kg)."""
+
+    @classmethod
+    def of(cls, model, body_ids: np.ndarray) -> "Kinematics":
+        offsets = model.body_pos[body_ids]
+        rest = np.zeros((NUM_JOINTS, 3))
+        for j in range(1, NUM_JOINTS):  # parents come first in SMPL order
+            rest[j] = rest[PARENTS[j]] + offsets[j]
+        return cls(rest, model.body_ipos[body_ids].copy(), model.body_mass[body_ids].copy())
+
+    def __call__(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """qpos (..., nq) -> joint positions (..., 22, 3) and CoM (..., 3), world frame (m)."""
+        lead = qpos.shape[:-1]
+        root, rot = qpos_to_rotations(qpos.reshape(-1, qpos.shape[-1]))
+        joints = forward_kinematics(self.rest_joints, root, rot)
+        seg = joints + np.einsum("njab,jb->nja", global_rotations(rot), self.com_offset)
+        com = np.einsum("nja,j->na", seg, self.mass) / self.mass.sum()
+        return joints.reshape(lead + (NUM_JOINTS, 3)), com.reshape(lead + (3,))
+
+
+def joint_sigma(config: ProjectionConfig) -> np.ndarray:
+    """(63,) first-round sigma of every hinge, qpos[7:] order."""
+    by_group = dict(zip(GROUPS, config.sigma_rad))
+    return np.array([by_group[JOINT_GROUP[JOINT_NAMES[j]]] for j in BODY_ORDER[1:] for _ in range(3)])
+
+
+def knot_grid(nstep: int, knot_steps: int) -> np.ndarray:
+    """Physics step of every knot: 0, K, 2K, ... and the clip's last step (nknot,)."""
+    grid = np.arange(0, nstep, knot_steps)
+    return np.append(grid, nstep)
+
+
+def interpolate_knots(values: np.ndarray, grid: np.ndarray, first: int, last: int) -> np.ndarray:
+    """Per-step values (..., last - first, D) linear between knot values (..., len(grid), D) at
+    steps ``grid``, for steps [first, last) inside the grid."""
+    steps = np.arange(first, last)
+    seg = np.searchsorted(grid, steps, side="right") - 1
+    frac = (steps - grid[seg]) / (grid[seg + 1] - grid[seg])
+    return values[..., seg, :] * (1 - frac)[:, None] + values[..., seg + 1, :] * frac[:, None]
+
+
+# ---- the search -----------------------------------------------------------------------------------
+class _Clip:
+    """The search state of one clip: its committed simulation, knots and plan mean."""
+
+    def __init__(self, prepared: Prepared, config: ProjectionConfig, track: TrackConfig, sigma: np.ndarray):
+        import mujoco  # noqa: PLC0415
+
+        self.p = prepared
+        model, ref, job = prepared.model, prepared.reference, prepared.job
+        self.dt = ref.dt
+        k = int(round(config.knot_s / ref.dt))
+        if ref.nstep < k:
+            raise InputError(f"option 'knot_s': expected at most the clip's length {ref.duration:g} s "
+                             f"({prepared.motion_name!r}), got {config.knot_s:g} s")
+        self.grid = knot_grid(ref.nstep, k)
+        self.horizon = int(round(config.horizon_s / config.knot_s))
+        self.offsets = np.zeros((len(self.grid), job.control.shape[1]))
+        self.control = job.control.copy()
+        self.mean = np.zeros((self.horizon, job.control.shape[1]))
+        self.knot = 0
+        self.rng = np.random.default_rng(config.seed)
+        self.kin = Kinematics.of(model, prepared.layout.body_ids)
+        self.ref_joints, self.ref_com = self.kin(ref.qpos)
+        self.data = mujoco.MjData(model)  # the committed simulation
+        mujoco.mj_resetData(model, self.data)  # zero qacc_warmstart, as mujoco.rollout starts
+        mujoco.mj_setState(model, self.data, job.state0, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
+        self.states = [job.state0.copy()]
+        self.sigma = sigma
+        self.track = track
+        self.rollouts = 0
+        self.steps = 0
+        self.wall = 0.0
+        self.stopped: int | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.knot >= len(self.grid) - 1 or self.stopped is not None
+
+    def window(self) -> tuple[int, int, int]:
+        """(knots ahead h, first step, last step) of the current planning window."""
+        h = min(self.horizon, len(self.grid) - 1 - self.knot)
+        return h, int(self.grid[self.knot]), int(self.grid[self.knot + h])
+
+    def candidates(self, round_: int, config: ProjectionConfig) -> np.ndarray:
+        h = self.window()[0]
+        noise = self.rng.standard_normal((config.samples, h, self.mean.shape[1]))
+        noise *= self.sigma * config.sigma_decay ** round_
+        noise[0] = 0.0
+        return self.mean[None, :h] + noise
+
+    def jobs(self, cand: np.ndarray) -> list[Job]:
+        import mujoco  # noqa: PLC0415
+
+        h, first, last = self.window()
+        model = self.p.model
+        state = np.empty(self.p.job.state0.size)
+        mujoco.mj_getState(model, self.data, state, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
+        knots = np.concatenate([np.broadcast_to(self.offsets[self.knot], (len(cand), 1, cand.shape[2])), cand], 1)
+        offsets = interpolate_knots(knots, self.grid[self.knot:self.knot + h + 1], first, last)
+        control = self.p.job.control[first:last][None] + offsets
+        self.rollouts += len(cand)
+        self.steps += len(cand) * (last - first)
+        return [Job(model, state, c, self.p.job.control_spec) for c in control]
+
+    def cost(self, trajectories: Sequence, cand: np.ndarray, config: ProjectionConfig) -> np.ndarray:
+        model, ref, layout = self.p.model, self.p.reference, self.p.layout
+        _, first, last = self.window()
+        every = config.cost_every_steps
+        at = np.arange(first + every, last + 1, every) if last - first >= every else np.array([last])
+        state = np.stack([t.state for t in trajectories])  # (N, T, nstate): after each step
+        qpos = state[:, at - first - 1, 1:1 + model.nq]
+        finite = np.isfinite(state).all(axis=(1, 2))
+        qpos = np.where(finite[:, None, None], qpos, ref.qpos[at][None])
+        joints, com = self.kin(qpos)
+        joint_err = np.linalg.norm(joints - self.ref_joints[at], axis=-1).mean(-1)  # (N, E)
+        com_err = np.linalg.norm(com - self.ref_com[at], axis=-1)
+        root_err = np.linalg.norm(qpos[..., :3] - ref.qpos[at, :3], axis=-1)
+        dot = np.abs(np.sum(qpos[..., 3:7] * ref.qpos[at, 3:7], axis=-1))
+        ori_err = 2 * np.arccos(np.clip(dot, 0.0, 1.0))
+        hinge_sq = ((qpos[..., 7:] - ref.qpos[at, 7:]) ** 2).mean(-1)
+        cost = ((joint_err / config.joint_scale_m) ** 2 + (com_err / config.com_scale_m) ** 2
+                + (root_err / config.root_scale_m) ** 2 + (ori_err / config.orientation_scale_rad) ** 2
+                + config.hinge_weight * hinge_sq / config.hinge_scale_rad ** 2).mean(1)
+        sigma = np.where(self.sigma > 0, self.sigma, 1.0)
+        cost += config.effort_weight * ((cand / sigma) ** 2).mean((1, 2))
+        touched = np.stack([(t.sensordata[:, layout.touch_sensor] > 0).any() for t in trajectories])
+        fell = (joint_err > self.track.fall_error_m).any(1) | touched
+        cost += config.fall_cost * fell
+        return np.where(finite, cost, config.fall_cost ** 2)
+
+    def update(self, cand: np.ndarray, cost: np.ndarray, config: ProjectionConfig) -> None:
+        """Softmax-weighted mean of the elites (MPPI over the top ``elite_fraction``)."""
+        n = max(2, int(np.ceil(config.elite_fraction * len(cost))))
+        elite = np.argsort(cost, kind="stable")[:n]
+        spread = max(cost[elite[-1]] - cost[elite[0]], 1e-12)
+        weight = np.exp(-config.temperature * (cost[elite] - cost[elite[0]]) / spread)
+        h = cand.shape[1]
+        self.mean[:h] = np.einsum("n,nkj->kj", weight / weight.sum(), cand[elite])
+
+    def commit(self) -> None:
+        """Step the committed simulation over the first knot interval with the plan's mean, then
+        shift the plan by one knot. Stops the search once the body has fallen."""
+        import mujoco  # noqa: PLC0415
+
+        model, job = self.p.model, self.p.job
+        first, last = int(self.grid[self.knot]), int(self.grid[self.knot + 1])
+        self.offsets[self.knot + 1] = self.mean[0]
+        self.control[first:last] = job.control[first:last] + interpolate_knots(
+            self.offsets[self.knot:self.knot + 2], self.grid[self.knot:self.knot + 2], first, last)
+        touched = False
+        for step in range(first, last):  # mujoco.rollout's step: controls by mj_setState, then mj_step
+            mujoco.mj_setState(model, self.data, self.control[step], job.control_spec)
+            mujoco.mj_step(model, self.data)
+            touched |= bool((self.data.sensordata[self.p.layout.touch_sensor] > 0).any())
+        self.steps += last - first
+        state = np.empty(job.state0.size)
+        mujoco.mj_getState(model, self.data, state, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
+        self.states.append(state)
+        self.knot += 1
+        self.mean = np.concatenate([self.mean[1:], self.mean[-1:]])
+        joints, _ = self.kin(self.data.qpos[None].copy())
+        error = np.linalg.norm(joints[0] - self.ref_joints[last], axis=-1).mean()
+        if touched or not error <= self.track.fall_error_m or not np.isfinite(state).all():
+            self.stopped = last  # the controls after it stay the open-loop ones
+
+    def plan(self) -> Plan:
+        states = np.stack(self.states)
+        full = np.full((len(self.grid), states.shape[1]), np.nan)
+        full[:len(states)] = states
+        return Plan(self.control, self.offsets, self.grid, full, self.rollouts, self.steps, self.wall, self.stopped)
+
+
+def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, track: TrackConfig,
+           progress: Callable[[int, float], None] | None = None) -> list[Plan]:
+    """Optimise the controls of every prepared clip (``Prepared.job`` not None) in lock-step: each
+    round's samples of all clips go to the backend in one ``run`` call. ``progress(i, seconds)``
+    reports seconds of motion newly committed on clip i."""
+    config = config.validate()
+    if track.assist:
+        raise InputError("option 'assist': projection runs unassisted (TrackConfig(assist=False)), got assist=True")
+    sigma = joint_sigma(config)
+    clips = [_Clip(p, config, track, sigma) for p in prepared]
+    while True:
+        active = [c for c in clips if not c.done]
+        if not active:
+            break
+        start = time.perf_counter()
+        for round_ in range(config.iterations):
+            cands = [c.candidates(round_, config) for c in active]
+            jobs = [c.jobs(cand) for c, cand in zip(active, cands)]
+            trajectories = backend.run([j for group in jobs for j in group])
+            offset = 0
+            for c, cand in zip(active, cands):
+                mine = trajectories[offset:offset + len(cand)]
+                offset += len(cand)
+                c.update(cand, c.cost(mine, cand, config), config)
+        steps = [c.window()[2] - c.window()[1] for c in active]
+        for c in active:
+            c.commit()
+        elapsed = time.perf_counter() - start
+        for c, n in zip(active, steps):  # the round's wall time shared by the clips' sample steps
+            c.wall += elapsed * n / sum(steps)
+            if progress is not None:
+                progress(clips.index(c), (c.grid[c.knot] - c.grid[c.knot - 1]) * c.dt)
+    return [c.plan() for c in clips]
+
+
+# ---- the public entry --------------------------------------------------------------------------
+class Projector:
+    """Projects (motion, identity) pairs onto what the identity's humanoid can perform, with one
+    tracking configuration (unassisted) and backend; keeps bodies and models across calls."""
+
+    def __init__(self, config: ProjectionConfig | None = None, track: TrackConfig | None = None,
+                 backend: str = "auto"):
+        track = track or TrackConfig(feedforward=True)
+        if track.assist:
+            raise InputError("option 'assist': projection runs unassisted, got assist=True")
+        self.config = (config or ProjectionConfig()).validate()
+        self.tracker = Tracker(track, backend)
+
+    @property
+    def track_config(self) -> TrackConfig:
+        return self.tracker.config
+
+    def project(self, items: Sequence[tuple], progress: Callable[[int, float], None] | None = None) -> list:
+        """One ``ProjectionResult`` per (motion, identity) pair, in order (all searched together)."""
+        from humos_sim.data import load_motion  # noqa: PLC0415
+        from tracking.projection_result import ProjectionResult  # noqa: PLC0415
+
+        motions = [load_motion(m) for m, _ in items]
+        prepared = [self.tracker.prepare(m, i) for m, (_, i) in zip(motions, items)]
+        runnable = [p for p in prepared if p.job is not None]
+        plans = dict(zip(map(id, runnable), search(runnable, self.tracker.backend, self.config,
+                                                     self.track_config, progress)))
+        out = []
+        for motion, p in zip(motions, prepared):
+            plan = plans.get(id(p))
+            final = p if plan is None else dataclasses.replace(p, job=dataclasses.replace(p.job, control=plan.control))
+            result = self.tracker.run([final])[0]
+            out.append(ProjectionResult.of(result, p, motion, plan, self.config))
+        return out
+
+    def replay(self, motion, identity, control: np.ndarray):
+        """The ``TrackResult`` of ``control`` (nstep, ncontrol) played open loop on ``motion`` with
+        ``identity`` through track's path (``Tracker.run``): a projection's saved controls
+        reproduce its result (bit-exactly on the CPU backend)."""
+        prepared = self.tracker.prepare(motion, identity)
+        if prepared.job is None or prepared.job.control.shape != np.shape(control):
+            raise InputError(f"field 'controls': expected shape {None if prepared.job is None else prepared.job.control.shape}"
+                             f" for this motion and identity, got {np.shape(control)}")
+        job = dataclasses.replace(prepared.job, control=np.asarray(control, dtype=np.float64))
+        return self.tracker.run([dataclasses.replace(prepared, job=job)])[0]
