@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "metrics": "kinematic physics metrics of a motion on a body",
     "mjcf": "write the shape-scaled MuJoCo humanoid of an identity",
     "track": "PD-track motions with the identity's humanoid in MuJoCo",
+    "project": "project motions onto what the identity's humanoid performs unassisted (sampling search)",
     "crosscheck": "analytic ZMP/CoP vs inverse dynamics vs simulated contacts",
     "train": "train the HUMOS c-VAE",
     "retarget": "retarget a motion to a target identity with a checkpoint",

@@ -109,7 +109,8 @@ class ProjectionConfig:
         return self
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The fields as JSON values (``sigma_rad`` a list)."""
+        return {**dataclasses.asdict(self), "sigma_rad": list(self.sigma_rad)}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -1,0 +1,164 @@
+"""Physics projection (``tracking.projection``): success, MPJPE and compute per clip against the
+open-loop PD of ``humos-sim track``, over sample counts, and the search's rollout throughput
+against a bare ``mujoco.rollout`` of the same worlds (CPU).
+
+    python benchmarks/projection.py                       # the 14 upright DeepMimic clips, source identities
+    python benchmarks/projection.py --clips walk,run --samples 32,64,128 --workers 2 --threads 1
+    python benchmarks/projection.py --identities heavy-male,short-female,tall-male   # Simple-G retargets
+
+Each (clip, identity, samples) item runs in its own process (``--workers`` at a time, each with
+``--threads`` rollout threads). Prints a markdown table per sample count, the totals (successes,
+median MPJPE, wall seconds per second of motion) and, with ``--json``, writes every row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import statistics
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+UPRIGHT = ("walk", "run", "jump", "kick", "punch", "spin", "spinkick", "dance_a", "dance_b",
+           "walker/0walk_forward", "walker/turn_left0", "walker/turn_left1", "walker/turn_right0",
+           "walker/turn_right1")
+"""The vendored clips a human performs upright (docs/motion.md): the acceptance set."""
+
+
+def _item(args: tuple) -> dict:
+    """Project one (clip, identity, samples, threads, iterations) item and track it open loop."""
+    clip, identity, samples, threads, iterations, feedforward = args
+    from humos_sim.body import load_body  # noqa: PLC0415
+    from humos_sim.data import load_motion  # noqa: PLC0415
+    from humos_sim.data.preprocess import ground  # noqa: PLC0415
+    from tracking.controller import TrackConfig  # noqa: PLC0415
+    from tracking.projection import ProjectionConfig, Projector  # noqa: PLC0415
+    from tracking.rollout import Tracker  # noqa: PLC0415
+
+    motion = load_motion(f"deepmimic:{clip}")
+    target = motion.source_identity if identity == "source" else identity
+    if identity != "source":  # Simple-G (eval.runner): the source motion grounded on the target body
+        motion = ground(motion, load_body(target))
+    track = TrackConfig(feedforward=feedforward, nthread=threads)
+    open_loop = Tracker(TrackConfig(nthread=threads), backend="mujoco").track([(motion, target)])[0]
+    projector = Projector(ProjectionConfig(samples=samples, iterations=iterations), track, backend="mujoco")
+    start = time.perf_counter()
+    result = projector.project([(motion, target)])[0]
+    wall = time.perf_counter() - start
+    m, pd = result.track.metrics, open_loop.metrics
+    return {"clip": clip, "identity": identity, "samples": samples, "iterations": iterations, "threads": threads,
+            "duration_s": m.duration_s, "success": m.success, "failure_reason": m.failure_reason,
+            "mpjpe_mm": m.mpjpe_mm, "open_loop_success": pd.success, "open_loop_fall_s": pd.time_to_fall_s,
+            "open_loop_mpjpe_mm": pd.mpjpe_mm, "hinge_deviation_deg": result.item_dict()["hinge_deviation_deg_mean"],
+            "root_deviation_mm": result.item_dict()["root_deviation_mm_mean"],
+            "rollouts": result.compute["rollouts"], "physics_steps": result.compute["physics_steps"],
+            "wall_s": wall, "seconds_per_motion_second": wall / m.duration_s}
+
+
+def throughput(samples: int, threads: int, steps: int = 200, repeats: int = 3) -> dict:
+    """Physics steps per second of the search's rollout call (``MujocoBackend.run`` of ``samples``
+    jobs from one state, as one planning round issues it) and of a bare ``mujoco.rollout`` of the
+    same worlds, controls and steps into preallocated arrays; best of ``repeats``."""
+    import mujoco  # noqa: PLC0415
+    import numpy as np  # noqa: PLC0415
+    from mujoco import rollout  # noqa: PLC0415
+
+    from humos_sim.data import load_motion  # noqa: PLC0415
+    from tracking.controller import TrackConfig  # noqa: PLC0415
+    from tracking.rollout import Job, MujocoBackend, Tracker  # noqa: PLC0415
+
+    motion = load_motion("deepmimic:walk")
+    prepared = Tracker(TrackConfig(feedforward=True), backend="mujoco").prepare(motion, motion.source_identity)
+    job = prepared.job
+    rng = np.random.default_rng(0)
+    control = job.control[None, :steps] + 0.05 * rng.standard_normal((samples, steps, job.control.shape[1]))
+    jobs = [Job(prepared.model, job.state0, c, job.control_spec) for c in control]
+    backend = MujocoBackend(threads)
+    pool = rollout.Rollout(nthread=threads if threads > 1 else 0)
+    datas = [mujoco.MjData(prepared.model) for _ in range(max(threads, 1))]
+    state0 = np.repeat(job.state0[None], samples, 0)
+    nstate = job.state0.size
+    out_state = np.empty((samples, steps, nstate))
+    out_sensor = np.empty((samples, steps, prepared.model.nsensordata))
+    timings = {"search": [], "bare": []}
+    for _ in range(repeats):
+        start = time.perf_counter()
+        backend.run(jobs)
+        timings["search"].append(time.perf_counter() - start)
+        start = time.perf_counter()
+        pool.rollout(prepared.model, datas, state0, control, control_spec=job.control_spec, nstep=steps,
+                     state=out_state, sensordata=out_sensor)
+        timings["bare"].append(time.perf_counter() - start)
+    pool.close()
+    backend.close()
+    rate = {k: samples * steps / min(v) for k, v in timings.items()}
+    return {"samples": samples, "threads": threads, "steps": steps, "search_steps_per_s": rate["search"],
+            "bare_steps_per_s": rate["bare"], "ratio": rate["search"] / rate["bare"]}
+
+
+def _table(rows: list[dict]) -> str:
+    head = ("| clip | identity | s | open-loop PD | MPJPE PD (mm) | projected | MPJPE (mm) | hinge dev (deg) "
+            "| root dev (mm) | rollouts | steps | wall s / s |")
+    lines = [head, "|" + "|".join([" --- "] * 12) + "|"]
+    for r in rows:
+        pd = "ok" if r["open_loop_success"] else f"falls {r['open_loop_fall_s']:.2f} s"
+        proj = "ok" if r["success"] else r["failure_reason"].split(":")[0]
+        lines.append(f"| {r['clip']} | {r['identity']} | {r['duration_s']:.2f} | {pd} | {r['open_loop_mpjpe_mm']:.0f} "
+                     f"| {proj} | {r['mpjpe_mm']:.1f} | {r['hinge_deviation_deg']:.2f} | {r['root_deviation_mm']:.0f} "
+                     f"| {r['rollouts']} | {r['physics_steps']} | {r['seconds_per_motion_second']:.1f} |")
+    ok = [r for r in rows if r["success"]]
+    seconds = sum(r["duration_s"] for r in rows)
+    lines.append("")
+    lines.append(f"success {len(ok)} / {len(rows)} (open-loop PD {sum(r['open_loop_success'] for r in rows)}); "
+                 f"median MPJPE {statistics.median(r['mpjpe_mm'] for r in rows):.1f} mm; "
+                 f"{sum(r['wall_s'] for r in rows) / seconds:.1f} wall s per s of motion "
+                 f"({sum(r['physics_steps'] for r in rows) / seconds:.3g} physics steps per s of motion)")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clips", default=",".join(UPRIGHT), help="comma-separated DeepMimic clip names")
+    parser.add_argument("--identities", default="source",
+                        help="comma-separated identities; 'source' = each clip's fitted source identity")
+    parser.add_argument("--samples", default="64", help="comma-separated sample counts")
+    parser.add_argument("--iterations", type=int, default=3)
+    parser.add_argument("--no-feedforward", action="store_true", help="plan around PD targets alone")
+    parser.add_argument("--workers", type=int, default=1, help="items projected at a time (processes)")
+    parser.add_argument("--threads", type=int, default=None, help="rollout threads per item (default: all cores)")
+    parser.add_argument("--throughput", action="store_true", help="also time the rollout call against bare mujoco.rollout")
+    parser.add_argument("--json", default=None, help="write every row to this file")
+    args = parser.parse_args(argv)
+    threads = args.threads or os.cpu_count() or 1
+    items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward) for s in args.samples.split(",")
+             for i in args.identities.split(",") for c in args.clips.split(",")]
+    start = time.perf_counter()
+    with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        rows = list(pool.map(_item, items))
+    print(f"{len(items)} items in {time.perf_counter() - start:.0f} s wall on {args.workers} worker(s) x "
+          f"{threads} thread(s), {os.cpu_count()} cores")
+    for samples in args.samples.split(","):
+        for identity in args.identities.split(","):
+            group = [r for r in rows if r["samples"] == int(samples) and r["identity"] == identity]
+            print(f"\n### samples={samples}, identity={identity}\n")
+            print(_table(group))
+    report = {"rows": rows}
+    if args.throughput:
+        report["throughput"] = [throughput(int(s), threads) for s in args.samples.split(",")]
+        for t in report["throughput"]:
+            print(f"\nrollout throughput, {t['samples']} worlds x {t['steps']} steps, {t['threads']} thread(s): "
+                  f"search {t['search_steps_per_s']:.0f} steps/s, bare mujoco.rollout {t['bare_steps_per_s']:.0f}, "
+                  f"ratio {t['ratio']:.2f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,135 @@
+"""Physics projection on the CPU: the projected walk stays up where open-loop PD falls, the
+committed pieces are one open-loop rollout (bit-exact), replay reproduces, files round-trip, bad
+options are refused."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from humos_sim.data import Motion, load_motion
+from humos_sim.errors import InputError
+from mjcf.convert import rotations_to_qpos
+from tracking.controller import TrackConfig
+from tracking.projection import Kinematics, ProjectionConfig, Projector, interpolate_knots, knot_grid, search
+from tracking.projection_result import ProjectionResult
+
+# Few samples keep the test short on 2 cores; measured: 16 samples x 2 rounds succeed on the walk
+# (MPJPE 92 mm, ~4 s), 64 x 3 (the default) give 43 mm.
+SMALL = ProjectionConfig(samples=16, iterations=2)
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return load_motion("deepmimic:walk")  # 1.27 s: open-loop PD falls at 0.77 s
+
+
+@pytest.fixture(scope="module")
+def projector():
+    return Projector(SMALL, TrackConfig(feedforward=True), backend="mujoco")
+
+
+@pytest.fixture(scope="module")
+def projected(projector, walk):
+    return projector.project([(walk, walk.source_identity)])[0]
+
+
+def test_projected_walk_succeeds_where_open_loop_pd_falls(projector, projected, walk):
+    open_loop = projector.tracker.track([(walk, walk.source_identity)])[0]
+    assert not open_loop.success and "fell" in open_loop.metrics.failure_reason
+    m = projected.track.metrics
+    assert m.success, m.failure_reason
+    assert m.mpjpe_mm < 0.75 * open_loop.metrics.mpjpe_mm  # measured: 92 vs 164 mm
+    assert m.residual_force_mean_n == 0.0  # unassisted
+    assert projected.compute["rollouts"] == SMALL.samples * SMALL.iterations * (len(projected.knot_steps) - 1)
+    assert projected.compute["physics_steps"] > projected.compute["rollouts"] * 50
+    assert projected.compute["stopped_at_s"] is None
+    # the floor carried the body: a CoP on most frames, a mean vertical force near body weight
+    assert np.isfinite(projected.track.arrays["cop"][:, 0]).mean() > 0.8
+    assert 80 < m.floor_support_pct_bw < 120
+
+
+def test_committed_pieces_are_one_open_loop_rollout(projector, walk):
+    """The search's committed states equal, bit for bit, one rollout of its final controls from
+    the clip's initial state (the committed MjData carries qacc_warmstart across pieces)."""
+    prepared = projector.tracker.prepare(walk, walk.source_identity)
+    plan = search([prepared], projector.tracker.backend, dataclasses.replace(SMALL, samples=4, iterations=1),
+                  projector.track_config)[0]
+    job = dataclasses.replace(prepared.job, control=plan.control)
+    trajectory = projector.tracker.backend.run([job])[0]
+    assert np.array_equal(trajectory.state[plan.knot_steps[1:] - 1], plan.committed_state[1:])
+    assert np.array_equal(plan.committed_state[0], prepared.job.state0)
+    # the controls are the open-loop ones plus the knot offsets, linear in between
+    offsets = interpolate_knots(plan.knot_offsets, plan.knot_steps, 0, prepared.reference.nstep)
+    assert np.allclose(plan.control, prepared.job.control + offsets, atol=1e-12)
+
+
+def test_replay_reproduces_bit_exactly(projector, projected, walk):
+    replayed = projector.replay(walk, walk.source_identity, projected.control)
+    assert replayed.metrics == projected.track.metrics
+    for key, value in projected.track.arrays.items():
+        np.testing.assert_array_equal(replayed.arrays[key], value, err_msg=key)
+
+
+def test_files_round_trip_and_the_motion_loads(tmp_path, projected, walk):
+    paths = projected.save(tmp_path / "00_walk")
+    loaded = ProjectionResult.load(paths["result"])
+    assert np.array_equal(loaded.control, projected.control)
+    assert loaded.track.metrics == projected.track.metrics
+    assert loaded.compute == projected.compute and loaded.config == projected.config
+    for key, value in projected.correction.items():
+        assert np.array_equal(loaded.correction[key], value)
+    motion = load_motion(paths["motion"])  # what metrics / crosscheck / evaluate / motion convert read
+    assert isinstance(motion, Motion) and motion.fps == walk.fps and motion.num_frames == walk.num_frames
+    assert np.array_equal(motion.rotations, projected.motion.rotations)
+    assert np.array_equal(motion.root_translation, projected.motion.root_translation)
+    # the realised motion is the simulated configuration at the frames (the grounding shift undone)
+    offset = projected.track.arrays["ref_qpos"][0, 2] - walk.root_translation[0, 2]
+    qpos = rotations_to_qpos(motion.root_translation + [0, 0, offset], motion.rotations)
+    sim = projected.track.arrays["qpos"]
+    assert np.abs(qpos[:, :3] - sim[:, :3]).max() < 1e-9
+    assert np.abs(np.abs(np.sum(qpos[:, 3:7] * sim[:, 3:7], 1)) - 1).max() < 1e-9
+    assert np.abs((qpos[:, 7:] - sim[:, 7:] + np.pi) % (2 * np.pi) - np.pi).max() < 1e-6
+
+
+def test_kinematics_match_mujoco(projector, walk):
+    import mujoco  # noqa: PLC0415
+
+    prepared = projector.tracker.prepare(walk, walk.source_identity)
+    model, ref = prepared.model, prepared.reference
+    kin = Kinematics.of(model, prepared.layout.body_ids)
+    joints, com = kin(ref.qpos[::100])
+    data = mujoco.MjData(model)
+    for k, q in enumerate(ref.qpos[::100]):
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        assert np.abs(joints[k] - data.xpos[prepared.layout.body_ids]).max() < 1e-12
+        assert np.abs(com[k] - data.subtree_com[prepared.layout.body_ids[0]]).max() < 1e-12
+
+
+def test_knot_grid():
+    assert knot_grid(120, 50).tolist() == [0, 50, 100, 120]
+    assert knot_grid(100, 50).tolist() == [0, 50, 100]
+    values = np.array([[0.0], [1.0], [3.0]])
+    assert interpolate_knots(values, np.array([0, 2, 4]), 0, 4)[:, 0].tolist() == [0.0, 0.5, 1.0, 2.0]
+
+
+@pytest.mark.parametrize("changes, field", [
+    ({"samples": 0}, "samples"), ({"iterations": -1}, "iterations"), ({"samples": 2.5}, "samples"),
+    ({"knot_s": 0.0}, "knot_s"), ({"horizon_s": 0.25}, "horizon_s"), ({"horizon_s": 0.05}, "horizon_s"),
+    ({"elite_fraction": 0.0}, "elite_fraction"), ({"sigma_rad": (0.1, 0.1)}, "sigma_rad"),
+    ({"effort_weight": -1.0}, "effort_weight"), ({"temperature": True}, "temperature"),
+])
+def test_bad_options(changes, field):
+    with pytest.raises(InputError, match=field):
+        dataclasses.replace(ProjectionConfig(), **changes).validate()
+
+
+def test_bad_inputs(projector, walk):
+    with pytest.raises(InputError, match="assist"):
+        Projector(SMALL, TrackConfig(assist=True), backend="mujoco")
+    short = walk.replace(root_translation=walk.root_translation[:3], rotations=walk.rotations[:3])  # 0.07 s
+    with pytest.raises(InputError, match="knot_s"):
+        projector.project([(short, walk.source_identity)])
+    with pytest.raises(InputError, match="controls"):
+        projector.replay(walk, walk.source_identity, np.zeros((10, 63)))
