@@ -13,6 +13,13 @@ from humos_sim.io import atomic_write_bytes
 def write_side_by_side_gif(body, sim_qpos: np.ndarray, ref_qpos: np.ndarray, path: str | Path,
                            fps: float = 20.0, width: int = 240, height: int = 320) -> Path:
     """GIF with the simulated humanoid on the left and the reference on the right."""
+    return write_panels_gif(body, [sim_qpos, ref_qpos], path, fps, width, height)
+
+
+def write_panels_gif(body, panels: list[np.ndarray], path: str | Path, fps: float = 20.0, width: int = 240,
+                     height: int = 320) -> Path:
+    """GIF of the body's humanoid in several configurations side by side: panel k (left to right)
+    plays ``panels[k]`` (F, >= nq) qpos rows, all of F frames."""
     from PIL import Image  # noqa: PLC0415  (a matplotlib dependency)
 
     from mjcf.humanoid import compile_humanoid  # noqa: PLC0415
@@ -20,9 +27,8 @@ def write_side_by_side_gif(body, sim_qpos: np.ndarray, ref_qpos: np.ndarray, pat
 
     _, model = compile_humanoid(body)
     nq = model.nq
-    sim = render_frames(model, np.asarray(sim_qpos)[:, :nq], width, height)
-    ref = render_frames(model, np.asarray(ref_qpos)[:, :nq], width, height)
-    frames = [Image.fromarray(np.concatenate([a, b], axis=1)) for a, b in zip(sim, ref)]
+    rendered = [render_frames(model, np.asarray(q)[:, :nq], width, height) for q in panels]
+    frames = [Image.fromarray(np.concatenate(row, axis=1)) for row in zip(*rendered)]
     buf = io.BytesIO()
     frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:],
                    duration=int(round(1000.0 / fps)), loop=0)

@@ -16,6 +16,8 @@ DEMO_SECONDS = 3.0  # ours: clip length cap, keeps the full demo within ~5 min o
 QUICK_SECONDS = 1.0  # ours: CI's demo (< 1 min)
 CROSSCHECK_FPS = 250.0  # the crosscheck CLI's default time base (frames on 2 ms physics steps)
 VIDEO_FPS = 20.0  # the seed's learning frame rate (§4.1): the tracked clips are at 20 fps
+PROJECTION_CLIP = "deepmimic:walk"  # 1.27 s on its fitted source identity: open-loop PD falls at 0.77 s
+QUICK_PROJECTION_SAMPLES = (16, 2)  # ours: samples x rounds for CI's demo (~5 s on 2 cores; succeeds on the walk)
 
 
 def add_arguments(parser) -> None:
@@ -65,6 +67,39 @@ def tracking_video(out, clip: str, identity: str, seconds: float) -> list:
     return [(path, f"{clip} / {identity}: simulated (left, assisted PD tracking) vs reference (right)")]
 
 
+def _outcome(metrics) -> str:
+    """'succeeds' or the failure's first words, and the MPJPE, of a ClipMetrics."""
+    return f"{'succeeds' if metrics.success else metrics.failure_reason.split(':')[0]}, MPJPE {metrics.mpjpe_mm:.0f} mm"
+
+
+def projection_video(out, quick: bool) -> tuple[list, str]:
+    """GIF of the walk on its source identity: reference | open-loop PD | projected (unassisted
+    sampling search, ``tracking.projection``), and a note with both outcomes."""
+    import dataclasses  # noqa: PLC0415
+
+    from eval.video import write_panels_gif  # noqa: PLC0415
+    from humos_sim.body import load_body  # noqa: PLC0415
+    from humos_sim.data import load_motion  # noqa: PLC0415
+    from tracking.controller import TrackConfig  # noqa: PLC0415
+    from tracking.projection import ProjectionConfig, Projector  # noqa: PLC0415
+    from tracking.rollout import Tracker  # noqa: PLC0415
+
+    motion = load_motion(PROJECTION_CLIP)
+    config = ProjectionConfig()
+    if quick:
+        config = dataclasses.replace(config, samples=QUICK_PROJECTION_SAMPLES[0], iterations=QUICK_PROJECTION_SAMPLES[1])
+    projector = Projector(config, TrackConfig(feedforward=True), backend="mujoco")
+    projected = projector.project([(motion, motion.source_identity)])[0]
+    open_loop = Tracker(TrackConfig(), backend="mujoco").track([(motion, motion.source_identity)])[0]  # track's default
+    path = out / "projection.gif"
+    write_panels_gif(load_body(motion.source_identity), [projected.track.arrays["ref_qpos"], open_loop.arrays["qpos"],
+                     projected.track.arrays["qpos"]], path, fps=motion.fps)
+    note = (f"Projection ({PROJECTION_CLIP}, source identity, unassisted, {config.samples} samples x "
+            f"{config.iterations} rounds): open-loop PD {_outcome(open_loop.metrics)}; projected "
+            f"{_outcome(projected.track.metrics)}, {projected.compute['seconds_per_motion_second']:.0f} s per s of motion.")
+    return [(path, f"{PROJECTION_CLIP}: reference (left) | open-loop PD (middle) | projected (right)")], note
+
+
 def run(args) -> int:
     import os  # noqa: PLC0415
     import time  # noqa: PLC0415
@@ -94,6 +129,9 @@ def run(args) -> int:
 
         try:
             figures += tracking_video(out, "deepmimic:walk", config.identities[0], config.max_seconds)
+            projection, note = projection_video(out, args.quick)
+            figures += projection
+            notes.append(note)
         except (RuntimeError, mujoco.FatalError) as exc:  # no offscreen OpenGL context here
             notes.append(f"Tracking video skipped: no offscreen OpenGL ({exc}); set MUJOCO_GL=egl or osmesa.")
     report = write_report(out, "humos-sim demo", figures, notes)
