@@ -139,8 +139,13 @@ def main(argv=None) -> int:
     items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward) for s in args.samples.split(",")
              for i in args.identities.split(",") for c in args.clips.split(",")]
     start = time.perf_counter()
+    rows = []
     with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        rows = list(pool.map(_item, items))
+        for row in pool.map(_item, items):  # in order; each printed as it is collected
+            rows.append(row)
+            print(f"{row['clip']} / {row['identity']} / {row['samples']}: {'ok' if row['success'] else 'FAIL'} "
+                  f"MPJPE {row['mpjpe_mm']:.1f} mm, {row['seconds_per_motion_second']:.1f} s/s "
+                  f"{row['failure_reason']}", flush=True)
     print(f"{len(items)} items in {time.perf_counter() - start:.0f} s wall on {args.workers} worker(s) x "
           f"{threads} thread(s), {os.cpu_count()} cores")
     for samples in args.samples.split(","):

@@ -238,12 +238,9 @@ class _Clip:
         return self.mean[None, :h] + noise
 
     def jobs(self, cand: np.ndarray) -> list[Job]:
-        import mujoco  # noqa: PLC0415
-
+        """The candidates' rollouts over the planning window, from the committed state."""
         h, first, last = self.window()
-        model = self.p.model
-        state = np.empty(self.p.job.state0.size)
-        mujoco.mj_getState(model, self.data, state, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
+        model, state = self.p.model, self.states[-1]
         knots = np.concatenate([np.broadcast_to(self.offsets[self.knot], (len(cand), 1, cand.shape[2])), cand], 1)
         offsets = interpolate_knots(knots, self.grid[self.knot:self.knot + h + 1], first, last)
         control = self.p.job.control[first:last][None] + offsets
@@ -286,31 +283,44 @@ class _Clip:
         h = cand.shape[1]
         self.mean[:h] = np.einsum("n,nkj->kj", weight / weight.sum(), cand[elite])
 
-    def commit(self) -> None:
-        """Step the committed simulation over the first knot interval with the plan's mean, then
-        shift the plan by one knot. Stops the search once the body has fallen."""
-        import mujoco  # noqa: PLC0415
-
-        model, job = self.p.model, self.p.job
+    def piece(self) -> Job:
+        """Fix the next knot to the plan's mean; the committed piece (first knot interval) as a job
+        from the committed state."""
+        job = self.p.job
         first, last = int(self.grid[self.knot]), int(self.grid[self.knot + 1])
         self.offsets[self.knot + 1] = self.mean[0]
         self.control[first:last] = job.control[first:last] + interpolate_knots(
             self.offsets[self.knot:self.knot + 2], self.grid[self.knot:self.knot + 2], first, last)
+        return Job(self.p.model, self.states[-1], self.control[first:last], job.control_spec)
+
+    def step_exactly(self, piece: Job) -> tuple[np.ndarray, bool]:
+        """(state after, non-foot floor contact) of ``piece`` stepped on the committed MjData as
+        ``mujoco.rollout`` steps (controls by mj_setState, then mj_step): its qacc_warmstart carries
+        over, so the pieces concatenate bit-exactly into one rollout from the initial state."""
+        import mujoco  # noqa: PLC0415
+
+        model = self.p.model
         touched = False
-        for step in range(first, last):  # mujoco.rollout's step: controls by mj_setState, then mj_step
-            mujoco.mj_setState(model, self.data, self.control[step], job.control_spec)
+        for control in piece.control:
+            mujoco.mj_setState(model, self.data, control, piece.control_spec)
             mujoco.mj_step(model, self.data)
             touched |= bool((self.data.sensordata[self.p.layout.touch_sensor] > 0).any())
-        self.steps += last - first
-        state = np.empty(job.state0.size)
+        state = np.empty(piece.state0.size)
         mujoco.mj_getState(model, self.data, state, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
+        return state, touched
+
+    def commit(self, piece: Job, state: np.ndarray, touched: bool) -> None:
+        """Take the state after the committed piece, shift the plan by one knot; stop the search
+        once the body has fallen (track's rules)."""
+        self.steps += piece.nstep
         self.states.append(state)
         self.knot += 1
         self.mean = np.concatenate([self.mean[1:], self.mean[-1:]])
-        joints, _ = self.kin(self.data.qpos[None].copy())
-        error = np.linalg.norm(joints[0] - self.ref_joints[last], axis=-1).mean()
+        qpos = state[1:1 + self.p.model.nq]
+        joints, _ = self.kin(qpos[None])
+        error = np.linalg.norm(joints[0] - self.ref_joints[self.grid[self.knot]], axis=-1).mean()
         if touched or not error <= self.track.fall_error_m or not np.isfinite(state).all():
-            self.stopped = last  # the controls after it stay the open-loop ones
+            self.stopped = int(self.grid[self.knot])  # the controls after it stay the open-loop ones
 
     def plan(self) -> Plan:
         states = np.stack(self.states)
@@ -323,11 +333,18 @@ def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, trac
            progress: Callable[[int, float], None] | None = None) -> list[Plan]:
     """Optimise the controls of every prepared clip (``Prepared.job`` not None) in lock-step: each
     round's samples of all clips go to the backend in one ``run`` call. ``progress(i, seconds)``
-    reports seconds of motion newly committed on clip i."""
+    reports seconds of motion newly committed on clip i.
+
+    On the ``mujoco`` backend the committed pieces are stepped on each clip's own MjData
+    (``_Clip.step_exactly``: the final controls replay bit-exactly); on any other backend (MJWarp)
+    they run through ``backend.run`` from the committed state, whose warmstart a ``Job`` does not
+    carry, so the replay there (``Tracker.run``, the reported result) is close to, not equal to,
+    the committed pieces."""
     config = config.validate()
     if track.assist:
         raise InputError("option 'assist': projection runs unassisted (TrackConfig(assist=False)), got assist=True")
     sigma = joint_sigma(config)
+    exact = getattr(backend, "name", "") == "mujoco"  # commit on the CPU MjData (bit-exact replay)
     clips = [_Clip(p, config, track, sigma) for p in prepared]
     while True:
         active = [c for c in clips if not c.done]
@@ -344,8 +361,14 @@ def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, trac
                 offset += len(cand)
                 c.update(cand, c.cost(mine, cand, config), config)
         steps = [c.window()[2] - c.window()[1] for c in active]
-        for c in active:
-            c.commit()
+        pieces = [c.piece() for c in active]
+        if exact:
+            done = [c.step_exactly(p) for c, p in zip(active, pieces)]
+        else:  # on the backend itself (MJWarp: float32), from the committed state without warmstart
+            done = [(t.state[-1], bool((t.sensordata[:, c.p.layout.touch_sensor] > 0).any()))
+                    for c, t in zip(active, backend.run(pieces))]
+        for c, p, (state, touched) in zip(active, pieces, done):
+            c.commit(p, state, touched)
         elapsed = time.perf_counter() - start
         for c, n in zip(active, steps):  # the round's wall time shared by the clips' sample steps
             c.wall += elapsed * n / sum(steps)
