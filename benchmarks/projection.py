@@ -14,6 +14,7 @@ median MPJPE, wall seconds per second of motion) and, with ``--json``, writes ev
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import multiprocessing
 import os
@@ -33,7 +34,7 @@ UPRIGHT = ("walk", "run", "jump", "kick", "punch", "spin", "spinkick", "dance_a"
 
 def _item(args: tuple) -> dict:
     """Project one (clip, identity, samples, threads, iterations) item and track it open loop."""
-    clip, identity, samples, threads, iterations, feedforward = args
+    clip, identity, samples, threads, iterations, feedforward, overrides = args
     from humos_sim.body import load_body  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.data.preprocess import ground  # noqa: PLC0415
@@ -47,7 +48,8 @@ def _item(args: tuple) -> dict:
         motion = ground(motion, load_body(target))
     track = TrackConfig(feedforward=feedforward, nthread=threads)
     open_loop = Tracker(TrackConfig(nthread=threads), backend="mujoco").track([(motion, target)])[0]
-    projector = Projector(ProjectionConfig(samples=samples, iterations=iterations), track, backend="mujoco")
+    config = dataclasses.replace(ProjectionConfig(samples=samples, iterations=iterations), **overrides)
+    projector = Projector(config, track, backend="mujoco")
     start = time.perf_counter()
     result = projector.project([(motion, target)])[0]
     wall = time.perf_counter() - start
@@ -134,9 +136,13 @@ def main(argv=None) -> int:
     parser.add_argument("--threads", type=int, default=None, help="rollout threads per item (default: all cores)")
     parser.add_argument("--throughput", action="store_true", help="also time the rollout call against bare mujoco.rollout")
     parser.add_argument("--json", default=None, help="write every row to this file")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="override a ProjectionConfig field (a JSON value), e.g. horizon_s=0.6")
     args = parser.parse_args(argv)
+    overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
+    overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
     threads = args.threads or os.cpu_count() or 1
-    items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward) for s in args.samples.split(",")
+    items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward, overrides) for s in args.samples.split(",")
              for i in args.identities.split(",") for c in args.clips.split(",")]
     start = time.perf_counter()
     rows = []

@@ -44,6 +44,7 @@ from mjcf.humanoid import BODY_ORDER, JOINT_GROUP
 from tracking.controller import TrackConfig
 from tracking.rollout import Job, Prepared, Tracker
 
+COMMITS = ("mean", "best")
 GROUPS = ("legs", "torso", "arms", "wrists")
 """Joint groups with their own sampling sigma (``mjcf.humanoid.JOINT_GROUP``)."""
 
@@ -80,16 +81,26 @@ class ProjectionConfig:
     effort_weight: float = 0.1
     fall_cost: float = 1.0e3
     """Cost scales and weights (our choice: errors of ~5 cm / ~6 deg cost 1, a fall dominates)."""
+    rescue_rounds: int = 3
+    """Extra rounds of a planning step in which every sample so far fell inside the horizon
+    (SAMCON-like retries where the plain search fails; our choice)."""
+    rescue_scale: float = 2.0
+    """Sigma multiplier of the first rescue round (then ``sigma_decay`` per round)."""
+    commit: str = "mean"
+    """What a planning step commits: "mean" (the MPPI mean after the last round) or "best" (the
+    lowest-cost sample of all its rounds, SAMCON's choice)."""
     seed: int = 0
     """Seed of the sampling noise (each clip draws from its own generator of this seed)."""
 
     def validate(self) -> "ProjectionConfig":
-        for name in ("samples", "iterations", "cost_every_steps"):
+        for name in ("samples", "iterations", "cost_every_steps", "rescue_rounds"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise InputError(f"option {name!r}: expected an integer >= 1, got {value!r}")
+            least = 0 if name == "rescue_rounds" else 1
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise InputError(f"option {name!r}: expected an integer >= {least}, got {value!r}")
         for name in ("knot_s", "horizon_s", "sigma_decay", "temperature", "joint_scale_m", "com_scale_m",
-                     "root_scale_m", "orientation_scale_rad", "hinge_scale_rad", "fall_cost"):
+                     "root_scale_m", "orientation_scale_rad", "hinge_scale_rad", "rescue_scale",
+                     "fall_cost"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
                 raise InputError(f"option {name!r}: expected a positive number, got {value!r}")
@@ -97,6 +108,8 @@ class ProjectionConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
                 raise InputError(f"option {name!r}: expected a number >= 0, got {value!r}")
+        if self.commit not in COMMITS:
+            raise InputError(f"option 'commit': expected one of {COMMITS}, got {self.commit!r}")
         if not 0 < self.elite_fraction <= 1:
             raise InputError(f"option 'elite_fraction': expected a number in (0, 1], got {self.elite_fraction!r}")
         if len(self.sigma_rad) != len(GROUPS) or not all(s >= 0 for s in self.sigma_rad):
@@ -198,6 +211,8 @@ class _Clip:
         model, ref, job = prepared.model, prepared.reference, prepared.job
         self.dt = ref.dt
         k = int(round(config.knot_s / ref.dt))
+        if k < 1:
+            raise InputError(f"option 'knot_s': expected at least one physics step ({ref.dt:g} s), got {config.knot_s:g} s")
         if ref.nstep < k:
             raise InputError(f"option 'knot_s': expected at most the clip's length {ref.duration:g} s "
                              f"({prepared.motion_name!r}), got {config.knot_s:g} s")
@@ -220,6 +235,8 @@ class _Clip:
         self.steps = 0
         self.wall = 0.0
         self.stopped: int | None = None
+        self.best: tuple[float, np.ndarray] | None = None  # (cost, knots) of this window's best sample
+        self.fall_cost = config.fall_cost
 
     @property
     def done(self) -> bool:
@@ -230,10 +247,11 @@ class _Clip:
         h = min(self.horizon, len(self.grid) - 1 - self.knot)
         return h, int(self.grid[self.knot]), int(self.grid[self.knot + h])
 
-    def candidates(self, round_: int, config: ProjectionConfig) -> np.ndarray:
+    def candidates(self, scale: float, config: ProjectionConfig) -> np.ndarray:
+        """``samples`` knot sequences around the mean, sigma times ``scale`` (sample 0: the mean)."""
         h = self.window()[0]
         noise = self.rng.standard_normal((config.samples, h, self.mean.shape[1]))
-        noise *= self.sigma * config.sigma_decay ** round_
+        noise *= self.sigma * scale
         noise[0] = 0.0
         return self.mean[None, :h] + noise
 
@@ -275,13 +293,28 @@ class _Clip:
         return np.where(finite, cost, config.fall_cost ** 2)
 
     def update(self, cand: np.ndarray, cost: np.ndarray, config: ProjectionConfig) -> None:
-        """Softmax-weighted mean of the elites (MPPI over the top ``elite_fraction``)."""
+        """Softmax-weighted mean of the elites (MPPI over the top ``elite_fraction``); remembers
+        the lowest-cost sample of the planning step."""
+        h = cand.shape[1]
+        best = int(np.argmin(cost))
+        if self.best is None or cost[best] < self.best[0]:
+            self.best = (float(cost[best]), cand[best].copy())
         n = max(2, int(np.ceil(config.elite_fraction * len(cost))))
         elite = np.argsort(cost, kind="stable")[:n]
         spread = max(cost[elite[-1]] - cost[elite[0]], 1e-12)
         weight = np.exp(-config.temperature * (cost[elite] - cost[elite[0]]) / spread)
-        h = cand.shape[1]
         self.mean[:h] = np.einsum("n,nkj->kj", weight / weight.sum(), cand[elite])
+
+    @property
+    def falling(self) -> bool:
+        """Every sample of this planning step so far fell inside the horizon."""
+        return self.best is not None and self.best[0] >= self.fall_cost
+
+    def finish(self, config: ProjectionConfig) -> None:
+        """End the planning step: with ``commit="best"`` the plan becomes its lowest-cost sample."""
+        if config.commit == "best" and self.best is not None:
+            self.mean[:self.best[1].shape[0]] = self.best[1]
+        self.best = None
 
     def piece(self) -> Job:
         """Fix the next knot to the plan's mean; the committed piece (first knot interval) as a job
@@ -329,6 +362,17 @@ class _Clip:
         return Plan(self.control, self.offsets, self.grid, full, self.rollouts, self.steps, self.wall, self.stopped)
 
 
+def _round(clips: list[_Clip], scale: float, backend, config: ProjectionConfig) -> None:
+    """One round of every clip's planning step: all samples in one ``backend.run`` call."""
+    cands = [c.candidates(scale, config) for c in clips]
+    jobs = [job for c, cand in zip(clips, cands) for job in c.jobs(cand)]
+    trajectories = backend.run(jobs)
+    offset = 0
+    for c, cand in zip(clips, cands):
+        c.update(cand, c.cost(trajectories[offset:offset + len(cand)], cand, config), config)
+        offset += len(cand)
+
+
 def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, track: TrackConfig,
            progress: Callable[[int, float], None] | None = None) -> list[Plan]:
     """Optimise the controls of every prepared clip (``Prepared.job`` not None) in lock-step: each
@@ -352,14 +396,14 @@ def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, trac
             break
         start = time.perf_counter()
         for round_ in range(config.iterations):
-            cands = [c.candidates(round_, config) for c in active]
-            jobs = [c.jobs(cand) for c, cand in zip(active, cands)]
-            trajectories = backend.run([j for group in jobs for j in group])
-            offset = 0
-            for c, cand in zip(active, cands):
-                mine = trajectories[offset:offset + len(cand)]
-                offset += len(cand)
-                c.update(cand, c.cost(mine, cand, config), config)
+            _round(active, config.sigma_decay ** round_, backend, config)
+        for round_ in range(config.rescue_rounds):  # wider rounds where every sample fell
+            falling = [c for c in active if c.falling]
+            if not falling:
+                break
+            _round(falling, config.rescue_scale * config.sigma_decay ** round_, backend, config)
+        for c in active:
+            c.finish(config)
         steps = [c.window()[2] - c.window()[1] for c in active]
         pieces = [c.piece() for c in active]
         if exact:

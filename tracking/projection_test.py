@@ -41,7 +41,9 @@ def test_projected_walk_succeeds_where_open_loop_pd_falls(projector, projected, 
     assert m.success, m.failure_reason
     assert m.mpjpe_mm < 0.75 * open_loop.metrics.mpjpe_mm  # measured: 92 vs 164 mm
     assert m.residual_force_mean_n == 0.0  # unassisted
-    assert projected.compute["rollouts"] == SMALL.samples * SMALL.iterations * (len(projected.knot_steps) - 1)
+    planning_steps = len(projected.knot_steps) - 1  # rescue rounds (where every sample fell) add more
+    assert projected.compute["rollouts"] >= SMALL.samples * SMALL.iterations * planning_steps
+    assert projected.compute["rollouts"] % SMALL.samples == 0
     assert projected.compute["physics_steps"] > projected.compute["rollouts"] * 50
     assert projected.compute["stopped_at_s"] is None
     # the floor carried the body: a CoP on most frames, a mean vertical force near body weight
@@ -131,5 +133,8 @@ def test_bad_inputs(projector, walk):
     short = walk.replace(root_translation=walk.root_translation[:3], rotations=walk.rotations[:3])  # 0.07 s
     with pytest.raises(InputError, match="knot_s"):
         projector.project([(short, walk.source_identity)])
+    with pytest.raises(InputError, match="knot_s"):
+        Projector(ProjectionConfig(knot_s=0.0005, horizon_s=0.001), backend="mujoco").project(
+            [(walk, walk.source_identity)])
     with pytest.raises(InputError, match="controls"):
         projector.replay(walk, walk.source_identity, np.zeros((10, 63)))
