@@ -104,6 +104,28 @@ def throughput(samples: int, threads: int, steps: int = 200, repeats: int = 3) -
             "bare_steps_per_s": rate["bare"], "ratio": rate["search"] / rate["bare"]}
 
 
+def crosscheck_walk(identity: str) -> dict:
+    """A-C (the reference's analytic ZMP vs the simulated CoP) and E-C (the simulated motion's ZMP
+    vs its CoP) on the walk at the 250 Hz spline time base of ``humos-sim crosscheck``, for
+    open-loop PD and for the projection (``eval.crosscheck``)."""
+    from eval.crosscheck import crosscheck, simulate, smooth_resample  # noqa: PLC0415
+    from humos_sim.body import load_body  # noqa: PLC0415
+    from humos_sim.data import load_motion  # noqa: PLC0415
+    from humos_sim.data.preprocess import ground  # noqa: PLC0415
+    from tracking.controller import TrackConfig  # noqa: PLC0415
+    from tracking.projection import Projector  # noqa: PLC0415
+
+    body = load_body(identity)
+    motion = ground(smooth_resample(load_motion("deepmimic:walk"), 250.0), body)
+    projected = Projector(track=TrackConfig(feedforward=True), backend="mujoco").project([(motion, body.identity)])[0]
+    out = {}
+    for name, sim in (("open-loop PD", simulate(body, motion)), ("projected", projected.track)):
+        stats = crosscheck(body, motion, sim=sim).statistics()
+        out[name] = {"success": sim.metrics.success, "mpjpe_mm": sim.metrics.mpjpe_mm,
+                     "A-C": stats["zmp_vs_sim_cop_mm"], "E-C": stats["sim_zmp_vs_sim_cop_mm"]}
+    return out
+
+
 def _table(rows: list[dict]) -> str:
     head = ("| clip | identity | s | open-loop PD | MPJPE PD (mm) | projected | MPJPE (mm) | hinge dev (deg) "
             "| root dev (mm) | rollouts | steps | wall s / s |")
@@ -135,6 +157,8 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=1, help="items projected at a time (processes)")
     parser.add_argument("--threads", type=int, default=None, help="rollout threads per item (default: all cores)")
     parser.add_argument("--throughput", action="store_true", help="also time the rollout call against bare mujoco.rollout")
+    parser.add_argument("--crosscheck", default=None, metavar="IDENTITY",
+                        help="also the walk's A-C / E-C cross-check, open-loop PD vs projected, on IDENTITY")
     parser.add_argument("--json", default=None, help="write every row to this file")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a ProjectionConfig field (a JSON value), e.g. horizon_s=0.6")
@@ -166,6 +190,12 @@ def main(argv=None) -> int:
             print(f"\nrollout throughput, {t['samples']} worlds x {t['steps']} steps, {t['threads']} thread(s): "
                   f"search {t['search_steps_per_s']:.0f} steps/s, bare mujoco.rollout {t['bare_steps_per_s']:.0f}, "
                   f"ratio {t['ratio']:.2f}")
+    if args.crosscheck:
+        report["crosscheck"] = crosscheck_walk(args.crosscheck)
+        for name, row in report["crosscheck"].items():
+            print(f"\ncross-check, walk on {args.crosscheck}, {name}: success {row['success']}, MPJPE "
+                  f"{row['mpjpe_mm']:.0f} mm; A-C median {row['A-C']['median']:.0f} mm ({row['A-C']['frames']} frames), "
+                  f"E-C median {row['E-C']['median']:.2f} mm, p90 {row['E-C']['p90']:.1f} mm ({row['E-C']['frames']} frames)")
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2))
     return 0

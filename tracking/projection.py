@@ -13,8 +13,9 @@ planning step looks ``horizon_s`` ahead from the committed state: ``iterations``
 ``samples`` Gaussian offsets around the current mean (sample 0 is the mean itself; sigma per
 joint group, shrinking by ``sigma_decay`` per round), rolled out in one batch by the backend
 (``run(jobs) -> trajectories``), scored, and the mean replaced by the softmax-weighted mean of the
-best ``elite_fraction``. Then the first knot interval is committed and the plan shifts by one
-knot (warm start). Committed pieces are stepped from the committed ``MjData`` itself (its
+best ``elite_fraction``. Where every sample so far fell inside the horizon, up to
+``rescue_rounds`` more rounds search with sigma widened by ``rescue_scale``. Then the first knot
+interval is committed and the plan shifts by one knot (warm start). Committed pieces are stepped from the committed ``MjData`` itself (its
 ``qacc_warmstart`` included), so on CPU they are bit-exactly one open-loop rollout of the final
 controls from the clip's initial state: the result is that rollout's ``TrackResult``, computed by
 ``Tracker.run``, the same path ``track`` takes (metrics identical by construction).
@@ -44,7 +45,6 @@ from mjcf.humanoid import BODY_ORDER, JOINT_GROUP
 from tracking.controller import TrackConfig
 from tracking.rollout import Job, Prepared, Tracker
 
-COMMITS = ("mean", "best")
 GROUPS = ("legs", "torso", "arms", "wrists")
 """Joint groups with their own sampling sigma (``mjcf.humanoid.JOINT_GROUP``)."""
 
@@ -86,9 +86,6 @@ class ProjectionConfig:
     (SAMCON-like retries where the plain search fails; our choice)."""
     rescue_scale: float = 2.0
     """Sigma multiplier of the first rescue round (then ``sigma_decay`` per round)."""
-    commit: str = "mean"
-    """What a planning step commits: "mean" (the MPPI mean after the last round) or "best" (the
-    lowest-cost sample of all its rounds, SAMCON's choice)."""
     seed: int = 0
     """Seed of the sampling noise (each clip draws from its own generator of this seed)."""
 
@@ -108,8 +105,6 @@ class ProjectionConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
                 raise InputError(f"option {name!r}: expected a number >= 0, got {value!r}")
-        if self.commit not in COMMITS:
-            raise InputError(f"option 'commit': expected one of {COMMITS}, got {self.commit!r}")
         if not 0 < self.elite_fraction <= 1:
             raise InputError(f"option 'elite_fraction': expected a number in (0, 1], got {self.elite_fraction!r}")
         if len(self.sigma_rad) != len(GROUPS) or not all(s >= 0 for s in self.sigma_rad):
@@ -235,7 +230,7 @@ class _Clip:
         self.steps = 0
         self.wall = 0.0
         self.stopped: int | None = None
-        self.best: tuple[float, np.ndarray] | None = None  # (cost, knots) of this window's best sample
+        self.best = np.inf  # lowest sample cost of the current planning step
         self.fall_cost = config.fall_cost
 
     @property
@@ -294,27 +289,18 @@ class _Clip:
 
     def update(self, cand: np.ndarray, cost: np.ndarray, config: ProjectionConfig) -> None:
         """Softmax-weighted mean of the elites (MPPI over the top ``elite_fraction``); remembers
-        the lowest-cost sample of the planning step."""
-        h = cand.shape[1]
-        best = int(np.argmin(cost))
-        if self.best is None or cost[best] < self.best[0]:
-            self.best = (float(cost[best]), cand[best].copy())
+        the planning step's lowest cost."""
+        self.best = min(self.best, float(cost.min()))
         n = max(2, int(np.ceil(config.elite_fraction * len(cost))))
         elite = np.argsort(cost, kind="stable")[:n]
         spread = max(cost[elite[-1]] - cost[elite[0]], 1e-12)
         weight = np.exp(-config.temperature * (cost[elite] - cost[elite[0]]) / spread)
-        self.mean[:h] = np.einsum("n,nkj->kj", weight / weight.sum(), cand[elite])
+        self.mean[:cand.shape[1]] = np.einsum("n,nkj->kj", weight / weight.sum(), cand[elite])
 
     @property
     def falling(self) -> bool:
         """Every sample of this planning step so far fell inside the horizon."""
-        return self.best is not None and self.best[0] >= self.fall_cost
-
-    def finish(self, config: ProjectionConfig) -> None:
-        """End the planning step: with ``commit="best"`` the plan becomes its lowest-cost sample."""
-        if config.commit == "best" and self.best is not None:
-            self.mean[:self.best[1].shape[0]] = self.best[1]
-        self.best = None
+        return self.best >= self.fall_cost
 
     def piece(self) -> Job:
         """Fix the next knot to the plan's mean; the committed piece (first knot interval) as a job
@@ -346,6 +332,7 @@ class _Clip:
         """Take the state after the committed piece, shift the plan by one knot; stop the search
         once the body has fallen (track's rules)."""
         self.steps += piece.nstep
+        self.best = np.inf
         self.states.append(state)
         self.knot += 1
         self.mean = np.concatenate([self.mean[1:], self.mean[-1:]])
@@ -402,8 +389,6 @@ def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, trac
             if not falling:
                 break
             _round(falling, config.rescue_scale * config.sigma_decay ** round_, backend, config)
-        for c in active:
-            c.finish(config)
         steps = [c.window()[2] - c.window()[1] for c in active]
         pieces = [c.piece() for c in active]
         if exact:
