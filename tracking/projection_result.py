@@ -22,9 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from humos_sim.data.motion import Motion, write_atomic
-from humos_sim.errors import InputError
 from mjcf.convert import qpos_to_rotations
-from tracking.result import TrackResult
+from tracking.result import TrackResult, read_result_npz
 
 FORMAT = "humos-sim-projection"
 VERSION = 1
@@ -150,16 +149,7 @@ class ProjectionResult:
     def load(cls, path: str | Path) -> "ProjectionResult":
         """Read ``S.npz`` written by ``save`` with its ``S_track.npz`` and ``S_motion.npz``."""
         path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-        except (OSError, ValueError) as exc:
-            raise InputError(f"projection result {str(path)!r} is not a readable .npz: {exc}") from None
-        if "meta" not in arrays:
-            raise InputError(f"projection result {str(path)!r}: missing field 'meta'")
-        meta = json.loads(str(arrays.pop("meta")))
-        if meta.get("format") != FORMAT:
-            raise InputError(f"projection result {str(path)!r}: field 'format': expected {FORMAT!r}")
+        arrays, meta = read_result_npz(path, "projection result", FORMAT)
         stem = path.with_suffix("")
         track = TrackResult.load(stem.with_name(stem.name + "_track.npz"))
         motion_path = stem.with_name(stem.name + "_motion.npz")

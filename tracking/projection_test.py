@@ -81,6 +81,8 @@ def test_files_round_trip_and_the_motion_loads(tmp_path, projected, walk):
     assert loaded.compute == projected.compute and loaded.config == projected.config
     for key, value in projected.correction.items():
         assert np.array_equal(loaded.correction[key], value)
+    with pytest.raises(InputError, match="format"):
+        ProjectionResult.load(paths["track"])  # a track result is not a projection
     motion = load_motion(paths["motion"])  # what metrics / crosscheck / evaluate / motion convert read
     assert isinstance(motion, Motion) and motion.fps == walk.fps and motion.num_frames == walk.num_frames
     assert np.array_equal(motion.rotations, projected.motion.rotations)

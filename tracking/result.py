@@ -145,20 +145,27 @@ class TrackResult:
     @classmethod
     def load(cls, path: str | Path) -> "TrackResult":
         """Read a ``.npz`` written by ``save`` (bad files raise ``InputError``)."""
-        path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {k: data[k] for k in data.files}
-        except (OSError, ValueError) as exc:
-            raise InputError(f"track result {str(path)!r} is not a readable .npz: {exc}") from None
-        if "meta" not in arrays:
-            raise InputError(f"track result {str(path)!r}: missing field 'meta'")
-        meta = json.loads(str(arrays.pop("meta")))
-        if meta.get("format") != FORMAT:
-            raise InputError(f"track result {str(path)!r}: field 'format': expected {FORMAT!r}")
+        arrays, meta = read_result_npz(path, "track result", FORMAT)
         fields = {f.name for f in dataclasses.fields(ClipMetrics)}
         # a field missing from an older file reads as NaN
         metrics = ClipMetrics(**{k: (float("nan") if meta.get(k) is None and k != "time_to_fall_s" else meta[k])
                                  for k in fields})
         return cls(motion=meta["motion"], identity=meta["identity"], identity_label=meta["identity_label"],
                    config=meta["config"], metrics=metrics, arrays=arrays)
+
+
+def read_result_npz(path: str | Path, what: str, expected_format: str) -> tuple[dict, dict]:
+    """(arrays, meta) of a result ``.npz`` holding its summary as JSON under ``meta``, whose
+    ``format`` must be ``expected_format``; bad files raise ``InputError`` naming ``what``."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{what} {str(path)!r} is not a readable .npz: {exc}") from None
+    if "meta" not in arrays:
+        raise InputError(f"{what} {str(path)!r}: missing field 'meta'")
+    meta = json.loads(str(arrays.pop("meta")))
+    if meta.get("format") != expected_format:
+        raise InputError(f"{what} {str(path)!r}: field 'format': expected {expected_format!r}")
+    return arrays, meta
