@@ -1,0 +1,38 @@
+"""``humos-sim project``: JSON summary, files, bad options."""
+
+import json
+
+from humos_sim import cli
+from humos_sim.data import load_motion
+from tracking.projection_result import ProjectionResult
+from tracking.result import TrackResult
+
+KEYS = {"motion", "identity", "success", "failure_reason", "time_to_fall_s", "mpjpe_mm", "residual_force_mean_n",
+        "residual_force_pct_bw", "hinge_deviation_deg_mean", "root_deviation_mm_mean", "seconds_per_motion_second",
+        "rollouts", "physics_steps"}
+
+
+def test_project_json_and_files(tmp_path, capsys):
+    out = tmp_path / "project"
+    # few samples keep it short; measured: the turn succeeds with 8 samples x 1 round (MPJPE 74 mm)
+    code = cli.main(["project", "deepmimic:walker/turn_left0", "--out", str(out), "--samples", "8",
+                     "--iterations", "1", "--backend", "mujoco", "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    item = summary["items"][0]
+    assert set(item) == KEYS and item["motion"] == "deepmimic:walker/turn_left0"
+    assert item["success"] and item["identity"] == load_motion("deepmimic:walker/turn_left0").source_identity.label
+    assert item["rollouts"] >= 8 * 13  # 13 planning steps of 0.1 s
+    assert json.loads((out / "project.json").read_text()) == summary
+    stem = out / "00_deepmimic_walker_turn_left0"
+    result = ProjectionResult.load(stem.with_name(stem.name + ".npz"))
+    assert result.success and result.config["samples"] == 8
+    assert TrackResult.load(stem.with_name(stem.name + "_track.npz")).metrics == result.track.metrics
+    assert load_motion(stem.with_name(stem.name + "_motion.npz")).num_frames == result.motion.num_frames
+
+
+def test_project_bad_options(tmp_path, capsys):
+    code = cli.main(["project", "deepmimic:walk", "--out", str(tmp_path), "--samples", "0", "--backend", "mujoco"])
+    assert code == 2 and "'samples'" in capsys.readouterr().err
+    code = cli.main(["project", "deepmimic:walk", "--out", str(tmp_path), "--horizon", "0.25", "--backend", "mujoco"])
+    assert code == 2 and "'horizon_s'" in capsys.readouterr().err
