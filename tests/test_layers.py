@@ -180,9 +180,9 @@ def test_no_import_cycles_between_packages():
 
 def test_an_upward_import_and_a_cycle_are_caught():
     graph = import_graph()
-    graph["humos_sim.physics.zmp"] = [("tracking.rollout", "humos_sim/physics/zmp.py:3 imports tracking.rollout")]
-    graph["tracking.rollout"] = [("humos_sim.physics.zmp", "tracking/rollout.py:5 imports humos_sim.physics.zmp")]
+    graph["humos_sim.physics.zmp"] = [("tracking.tracker", "humos_sim/physics/zmp.py:3 imports tracking.tracker")]
+    graph["tracking.tracker"] = [("humos_sim.physics.zmp", "tracking/tracker.py:5 imports humos_sim.physics.zmp")]
     assert upward_imports(graph) == [
-        "humos_sim/physics/zmp.py:3 imports tracking.rollout (tracking), a layer above its own (humos_sim core)"]
-    assert ({"humos_sim.physics.zmp", "tracking.rollout"}, ["humos_sim/physics/zmp.py:3 imports tracking.rollout",
-            "tracking/rollout.py:5 imports humos_sim.physics.zmp"]) in cycles(graph)
+        "humos_sim/physics/zmp.py:3 imports tracking.tracker (tracking), a layer above its own (humos_sim core)"]
+    assert ({"humos_sim.physics.zmp", "tracking.tracker"}, ["humos_sim/physics/zmp.py:3 imports tracking.tracker",
+            "tracking/tracker.py:5 imports humos_sim.physics.zmp"]) in cycles(graph)
