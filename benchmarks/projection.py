@@ -158,7 +158,8 @@ def main(argv=None) -> int:
     parser.add_argument("--no-feedforward", action="store_true", help="plan around PD targets alone")
     parser.add_argument("--workers", type=int, default=1, help="items projected at a time (processes)")
     parser.add_argument("--threads", type=int, default=None, help="rollout threads per item (default: all cores)")
-    parser.add_argument("--throughput", action="store_true", help="also time the rollout call against bare mujoco.rollout")
+    parser.add_argument("--throughput", action="store_true",
+                        help="also time the rollout call against bare mujoco.rollout")
     parser.add_argument("--crosscheck", default=None, metavar="IDENTITY",
                         help="also the walk's A-C / E-C cross-check, open-loop PD vs projected, on IDENTITY")
     parser.add_argument("--json", default=None, help="write every row to this file")
@@ -168,7 +169,8 @@ def main(argv=None) -> int:
     overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
     overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
     threads = args.threads or os.cpu_count() or 1
-    items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward, overrides) for s in args.samples.split(",")
+    items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward, overrides)
+             for s in args.samples.split(",")
              for i in args.identities.split(",") for c in args.clips.split(",")]
     start = time.perf_counter()
     rows = []
@@ -196,8 +198,9 @@ def main(argv=None) -> int:
         report["crosscheck"] = crosscheck_walk(args.crosscheck)
         for name, row in report["crosscheck"].items():
             print(f"\ncross-check, walk on {args.crosscheck}, {name}: success {row['success']}, MPJPE "
-                  f"{row['mpjpe_mm']:.0f} mm; A-C median {row['A-C']['median']:.0f} mm ({row['A-C']['frames']} frames), "
-                  f"E-C median {row['E-C']['median']:.2f} mm, p90 {row['E-C']['p90']:.1f} mm ({row['E-C']['frames']} frames)")
+                  f"{row['mpjpe_mm']:.0f} mm; A-C median {row['A-C']['median']:.0f} mm "
+                  f"({row['A-C']['frames']} frames), E-C median {row['E-C']['median']:.2f} mm, "
+                  f"p90 {row['E-C']['p90']:.1f} mm ({row['E-C']['frames']} frames)")
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2))
     return 0

@@ -65,7 +65,6 @@ def test_report_is_self_contained_and_renders(demo_dir, tmp_path):
 def test_projected_walk_video_and_note(demo_dir):
     """The demo projects the walk unassisted: the three-panel GIF (reference | open-loop PD |
     projected) and the note saying open-loop PD falls and the projection stays up."""
-    from PIL import Image
 
     with Image.open(demo_dir / "projection.gif") as gif:
         assert gif.n_frames == 39 and gif.size[0] == 3 * 240  # the walk's 39 frames, three panels

@@ -15,8 +15,8 @@ joint group, shrinking by ``sigma_decay`` per round), rolled out in one batch by
 (``run(jobs) -> trajectories``), scored, and the mean replaced by the softmax-weighted mean of the
 best ``elite_fraction``. Where every sample so far fell inside the horizon, up to
 ``rescue_rounds`` more rounds search with sigma widened by ``rescue_scale``. Then the first knot
-interval is committed and the plan shifts by one knot (warm start). Committed pieces are stepped from the committed ``MjData`` itself (its
-``qacc_warmstart`` included), so on CPU they are bit-exactly one open-loop rollout of the final
+interval is committed and the plan shifts by one knot (warm start). Committed pieces are
+stepped on the committed ``MjData`` itself (its ``qacc_warmstart`` included), so on CPU they are bit-exactly one open-loop rollout of the final
 controls from the clip's initial state: the result is that rollout's ``TrackResult``, computed by
 ``Tracker.run``, the same path ``track`` takes (metrics identical by construction).
 
@@ -197,12 +197,16 @@ class _Clip:
     def __init__(self, prepared: Prepared, config: ProjectionConfig, track: TrackConfig, sigma: np.ndarray):
         import mujoco  # noqa: PLC0415
 
+        if prepared.job is None:
+            raise InputError(f"{prepared.motion_name!r}: no controls to search (the reference is not finite)")
         self.p = prepared
+        self.job: Job = prepared.job
         model, ref, job = prepared.model, prepared.reference, prepared.job
         self.dt = ref.dt
         k = int(round(config.knot_s / ref.dt))
         if k < 1:
-            raise InputError(f"option 'knot_s': expected at least one physics step ({ref.dt:g} s), got {config.knot_s:g} s")
+            raise InputError(f"option 'knot_s': expected at least one physics step ({ref.dt:g} s), "
+                             f"got {config.knot_s:g} s")
         if ref.nstep < k:
             raise InputError(f"option 'knot_s': expected at most the clip's length {ref.duration:g} s "
                              f"({prepared.motion_name!r}), got {config.knot_s:g} s")
@@ -251,10 +255,10 @@ class _Clip:
         model, state = self.p.model, self.states[-1]
         knots = np.concatenate([np.broadcast_to(self.offsets[self.knot], (len(cand), 1, cand.shape[2])), cand], 1)
         offsets = interpolate_knots(knots, self.grid[self.knot:self.knot + h + 1], first, last)
-        control = self.p.job.control[first:last][None] + offsets
+        control = self.job.control[first:last][None] + offsets
         self.rollouts += len(cand)
         self.steps += len(cand) * (last - first)
-        return [Job(model, state, c, self.p.job.control_spec) for c in control]
+        return [Job(model, state, c, self.job.control_spec) for c in control]
 
     def cost(self, trajectories: Sequence, cand: np.ndarray, config: ProjectionConfig) -> np.ndarray:
         model, ref, layout = self.p.model, self.p.reference, self.p.layout
@@ -300,7 +304,7 @@ class _Clip:
     def piece(self) -> Job:
         """Fix the next knot to the plan's mean; the committed piece (first knot interval) as a job
         from the committed state."""
-        job = self.p.job
+        job = self.job
         first, last = int(self.grid[self.knot]), int(self.grid[self.knot + 1])
         self.offsets[self.knot + 1] = self.mean[0]
         self.control[first:last] = job.control[first:last] + interpolate_knots(
@@ -428,7 +432,8 @@ class Projector:
         out = []
         for motion, p in zip(motions, prepared):
             plan = plans.get(id(p))
-            final = p if plan is None else dataclasses.replace(p, job=dataclasses.replace(p.job, control=plan.control))
+            final = p if plan is None or p.job is None else dataclasses.replace(
+                p, job=dataclasses.replace(p.job, control=plan.control))
             result = self.tracker.run([final])[0]
             out.append(ProjectionResult.of(result, p, motion, plan, self.config))
         return out
@@ -439,7 +444,8 @@ class Projector:
         reproduce its result (bit-exactly on the CPU backend)."""
         prepared = self.tracker.prepare(motion, identity)
         if prepared.job is None or prepared.job.control.shape != np.shape(control):
-            raise InputError(f"field 'controls': expected shape {None if prepared.job is None else prepared.job.control.shape}"
+            expected = None if prepared.job is None else prepared.job.control.shape
+            raise InputError(f"field 'controls': expected shape {expected}"
                              f" for this motion and identity, got {np.shape(control)}")
         job = dataclasses.replace(prepared.job, control=np.asarray(control, dtype=np.float64))
         return self.tracker.run([dataclasses.replace(prepared, job=job)])[0]

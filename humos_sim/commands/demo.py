@@ -29,7 +29,8 @@ QUICK_SECONDS = 1.0  # ours: CI's demo (< 1 min)
 CROSSCHECK_FPS = 250.0  # the crosscheck CLI's default time base (frames on 2 ms physics steps)
 VIDEO_FPS = 20.0  # HUMOS's learning frame rate (§4.1): the tracked clips are at 20 fps
 PROJECTION_CLIP = "deepmimic:walk"  # 1.27 s on its fitted source identity: open-loop PD falls at 0.77 s
-QUICK_PROJECTION_SAMPLES = (16, 2)  # ours: samples x rounds for CI's demo (measured: 5-14 s on 2 cores, the walk succeeds at 92 mm)
+# ours: samples x rounds for CI's demo (measured: 5-14 s on 2 cores, the walk succeeds at 92 mm)
+QUICK_PROJECTION_SAMPLES = (16, 2)
 
 
 def add_arguments(parser) -> None:
@@ -76,7 +77,8 @@ def projection_video(out, quick: bool) -> tuple[list, str]:
     motion = load_motion(PROJECTION_CLIP)
     config = ProjectionConfig()
     if quick:
-        config = dataclasses.replace(config, samples=QUICK_PROJECTION_SAMPLES[0], iterations=QUICK_PROJECTION_SAMPLES[1])
+        samples, iterations = QUICK_PROJECTION_SAMPLES
+        config = dataclasses.replace(config, samples=samples, iterations=iterations)
     projector = Projector(config, TrackConfig(feedforward=True), backend="mujoco")
     projected = projector.project([(motion, motion.source_identity)])[0]
     open_loop = Tracker(TrackConfig(), backend="mujoco").track([(motion, motion.source_identity)])[0]  # track's default
@@ -85,7 +87,8 @@ def projection_video(out, quick: bool) -> tuple[list, str]:
                      projected.track.arrays["qpos"]], path, fps=motion.fps)
     note = (f"Projection ({PROJECTION_CLIP}, source identity, unassisted, {config.samples} samples x "
             f"{config.iterations} rounds): open-loop PD {_outcome(open_loop.metrics)}; projected "
-            f"{_outcome(projected.track.metrics)}, {projected.compute['seconds_per_motion_second']:.0f} s per s of motion.")
+            f"{_outcome(projected.track.metrics)}, "
+            f"{projected.compute['seconds_per_motion_second']:.0f} s per s of motion.")
     return [(path, f"{PROJECTION_CLIP}: reference (left) | open-loop PD (middle) | projected (right)")], note
 
 

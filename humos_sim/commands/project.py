@@ -86,7 +86,8 @@ def run(args) -> int:
         for item in summary["items"]:
             status = "ok  " if item["success"] else "FAIL"
             mpjpe = "n/a" if item["mpjpe_mm"] is None else f"{item['mpjpe_mm']:.1f} mm"
-            print(f"{status} {item['motion']}: MPJPE {mpjpe}, correction {item['hinge_deviation_deg_mean'] or float('nan'):.2f} deg "
+            correction = item["hinge_deviation_deg_mean"] or float("nan")
+            print(f"{status} {item['motion']}: MPJPE {mpjpe}, correction {correction:.2f} deg "
                   f"hinges / {item['root_deviation_mm_mean'] or float('nan'):.0f} mm root, "
                   f"{item['seconds_per_motion_second']:.1f} s per s of motion"
                   + (f"; {item['failure_reason']}" if item["failure_reason"] else ""))
