@@ -16,9 +16,10 @@ joint group, shrinking by ``sigma_decay`` per round), rolled out in one batch by
 best ``elite_fraction``. Where every sample so far fell inside the horizon, up to
 ``rescue_rounds`` more rounds search with sigma widened by ``rescue_scale``. Then the first knot
 interval is committed and the plan shifts by one knot (warm start). Committed pieces are
-stepped on the committed ``MjData`` itself (its ``qacc_warmstart`` included), so on CPU they are bit-exactly one open-loop rollout of the final
-controls from the clip's initial state: the result is that rollout's ``TrackResult``, computed by
-``Tracker.run``, the same path ``track`` takes (metrics identical by construction).
+stepped on the committed ``MjData`` itself (its ``qacc_warmstart`` included), so on CPU they
+are bit-exactly one open-loop rollout of the final controls from the clip's initial state: the
+result is that rollout's ``TrackResult``, computed by ``Tracker.run``, the same path ``track``
+takes (metrics identical by construction).
 
 Cost of a sample (per evaluated step every ``cost_every_steps``, averaged over the horizon):
 (mean joint position error / ``joint_scale_m``)^2 + (CoM error / ``com_scale_m``)^2 + (root position
