@@ -25,7 +25,8 @@ from pathlib import Path
 from humos_sim.constants import LEARNING_FPS
 from humos_sim.errors import InputError
 
-BASELINES = ("simple", "simple-g", "source")
+BASELINES = ("simple", "simple-g", "source", "simple-p", "source-p")
+SOURCE_METHODS = ("source", "source-p")  # evaluated on the source body, whatever the target
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,7 +36,8 @@ class EvalConfig:
     identities: tuple[str, ...]
     """Target identity specs (presets, key=value, JSON files)."""
     methods: tuple[str, ...] = ("simple", "simple-g")
-    """``simple``, ``simple-g``, ``source``, ``humos`` (shipped checkpoint) or ``humos:PATH``."""
+    """``simple``, ``simple-g``, ``source``, ``simple-p``, ``source-p``, ``humos`` (shipped checkpoint)
+    or ``humos:PATH``."""
     source_identity: str = "adult-male"
     """Identity of motions that carry none (DeepMimic clips carry their fitted body)."""
     max_seconds: float | None = None
@@ -55,8 +57,8 @@ class EvalConfig:
             raise InputError("--identities: expected at least one identity spec")
         for m in self.methods:
             if m not in BASELINES and m != "humos" and not m.startswith("humos:"):
-                raise InputError(f"--methods: unknown method {m!r}; expected simple, simple-g, source, humos or "
-                                 "humos:CKPT")
+                raise InputError(f"--methods: unknown method {m!r}; expected simple, simple-g, source, "
+                                 "simple-p, source-p, humos or humos:CKPT")
         k, n = self.shard
         if not (n >= 1 and 0 <= k < n):
             raise InputError(f"--shard: expected K/N with 0 <= K < N, got {k}/{n}")
@@ -139,10 +141,14 @@ class _Retargeter:
     def __call__(self, method: str, motion, source, target_body):
         from humos_sim.data.preprocess import ground  # noqa: PLC0415
 
-        if method == "simple":
+        if method in ("simple", "source"):
             return motion
         if method == "simple-g":
             return ground(motion, target_body)
+        if method in ("simple-p", "source-p"):
+            from humos_sim.data.contact import plant_feet  # noqa: PLC0415
+
+            return plant_feet(motion, target_body)
         from humos_sim.model.inference import retarget  # noqa: PLC0415
 
         model, config, _ = self.load(method)
@@ -238,11 +244,12 @@ def run_evaluation(config: EvalConfig, out: str | Path, progress: bool = True) -
             identity = Identity.parse(identity_spec)
             row["identity"] = identity.label
             motion = motions[motion_spec]
-            if method == "source":  # one evaluation per motion, whatever the target
-                if motion_spec not in source_rows:
+            if method in SOURCE_METHODS:  # one evaluation per motion, whatever the target
+                if (motion_spec, method) not in source_rows:
                     body = load_body(motion.source_identity or source)
-                    source_rows[motion_spec] = evaluate_item(body, motion, config)
-                row.update(source_rows[motion_spec])
+                    source_rows[motion_spec, method] = evaluate_item(
+                        body, retargeter(method, motion, motion.source_identity or source, body), config)
+                row.update(source_rows[motion_spec, method])
             else:
                 body = load_body(identity)
                 retargeted = retargeter(method, motion, motion.source_identity or source, body)

@@ -10,7 +10,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--identities", required=True, help="comma-separated identity presets/specs "
                         "(use ';' to separate key=value identities)")
     parser.add_argument("--methods", default="simple,simple-g",
-                        help="simple,simple-g,source,humos[:CKPT] (source: the motion on its own source body)")
+                        help="simple,simple-g,source,simple-p,source-p,humos[:CKPT] (source: the motion on its own "
+                             "source body; -p: feet planted on that body)")
     parser.add_argument("--out", required=True, help="output folder (resumable)")
     parser.add_argument("--source-identity", default="adult-male", help="identity of motions that carry none")
     parser.add_argument("--max-seconds", type=float, default=None, help="truncate motions to this duration")
