@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "retarget": "retarget a motion to a target identity with a checkpoint",
     "sample": "sample motions for an identity from a checkpoint",
     "evaluate": "evaluate methods over motions x identities into tables",
+    "check": "plausibility verdict of motions on a body, with the reasons",
     "ablate": "train/evaluate the ablation configs into Tab. 3",
 }
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from humos_sim.data import load_motion
 from humos_sim.data import deepmimic as dm
+from humos_sim.data import load_motion
 from humos_sim.data.contact import LEGS, foot_heights, leg_ik, plant_feet, plant_weights
 from humos_sim.data.motion import forward_kinematics, global_rotations
 from humos_sim.data.preprocess import resample

@@ -1,0 +1,223 @@
+"""Which criterion detects which defect: the plausibility verdict against known corruptions.
+
+For every clean item (``eval.verdict.clean_motions``: the 14 upright DeepMimic clips, feet
+planted, on their fitted body and on four presets) and every corruption of
+``eval.corruptions.CORRUPTIONS`` at its mild and moderate severity, this computes the verdict's
+figures, then reports:
+
+- per criterion x corruption x severity, the AUROC of clean against corrupted items (1: every
+  corrupted item scores worse than every clean one; 0.5: chance), with the criterion's own
+  direction;
+- leave-one-clip-out (LOCO): thresholds calibrated (``eval.verdict.calibrate``) on the clean items
+  of the other 13 clips, the verdict on the held-out clip's clean items (false-positive rate) and
+  on its corrupted items (detection rate per corruption and severity);
+- ROC curves (PNG) per corruption at moderate severity.
+
+Usage::
+
+    python benchmarks/plausibility.py --out runs/plausibility                 # kinematic (~10 min, 1 core)
+    python benchmarks/plausibility.py --out runs/plausibility --sim-clips walk,punch,kick  # + simulated on a subset
+    python benchmarks/plausibility.py --out runs/plausibility --docs docs      # tables + PNGs for docs/
+
+Figures are appended per item to ``figures.jsonl`` under ``--out`` (resumable: a re-run
+computes only the missing items). ``--write-calibration PATH`` writes the calibration of all clean
+items (the one ``humos-sim check`` ships: ``eval/calibration.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from eval.corruptions import CORRUPTIONS, severities
+from eval.verdict import (
+    CALIBRATION_CLIPS,
+    CALIBRATION_IDENTITIES,
+    CRITERIA,
+    CRITERION,
+    calibrate,
+    calibrated_thresholds,
+    clean_motions,
+    figures,
+    judge,
+    save_calibration,
+)
+
+CLEAN = "clean"
+CALIBRATION_DATA = ("the 14 upright DeepMimic clips at 20 fps with their feet planted (humos_sim.data.contact."
+                    "plant_feet) on their fitted body (source-p) and on adult-male, heavy-male, short-female, "
+                    "tall-male (simple-p); made by benchmarks/plausibility.py")
+
+
+def item_key(clip: str, identity: str, spec: str) -> str:
+    return f"{clip}|{identity}|{spec}"
+
+
+def compute(out: Path, clips, identities, sim_clips: set[str]) -> list[dict]:
+    """All rows (clean and corrupted), computing the ones not yet in ``figures.jsonl``."""
+    path = out / "figures.jsonl"
+    done = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            done[row["key"]] = row
+    specs = [CLEAN] + [c.spec for name in CORRUPTIONS for c in severities(name)]
+    corruption = {c.spec: c for name in CORRUPTIONS for c in severities(name)}
+    with open(path, "a") as f:
+        for clip, identity, motion, body in clean_motions(clips, identities):
+            sources = ("kinematic", "simulated") if clip in sim_clips else ("kinematic",)
+            for spec in specs:
+                key = item_key(clip, identity, spec)
+                if key in done and all(c.figure in done[key] for c in CRITERIA if c.source in sources):
+                    continue
+                m = motion if spec == CLEAN else corruption[spec].apply(motion)
+                row = {"key": key, "clip": clip, "identity": identity, "spec": spec,
+                       "corruption": spec.split(":")[0], **figures(m, body, sources)}
+                done[key] = row
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                print(key, file=sys.stderr)
+    return [row for row in done.values() if row["clip"] in clips and row["identity"] in identities]
+
+
+def auroc(clean: list[float], bad: list[float], direction: str) -> float:
+    """P(a corrupted item is worse than a clean one) + P(tie) / 2 (Mann-Whitney); NaN values are
+    judged clean-like (the criterion cannot flag them)."""
+    sign = 1.0 if direction == "max" else -1.0
+    c = np.array([sign * v if v is not None and math.isfinite(v) else -np.inf for v in clean])
+    b = np.array([sign * v if v is not None and math.isfinite(v) else -np.inf for v in bad])
+    if c.size == 0 or b.size == 0:
+        return float("nan")
+    greater = (b[:, None] > c[None, :]).mean()
+    ties = (b[:, None] == c[None, :]).mean()
+    return float(greater + 0.5 * ties)
+
+
+def loco(rows: list[dict], clips) -> dict[str, dict]:
+    """Leave-one-clip-out verdicts: spec -> {"flagged": n, "items": n, "by_criterion": {figure: n}}."""
+    stats: dict[str, dict] = {}
+    for held in clips:
+        train = [r for r in rows if r["spec"] == CLEAN and r["clip"] != held]
+        thresholds = calibrated_thresholds(calibrate(train, "loco"))
+        for r in rows:
+            if r["clip"] != held:
+                continue
+            verdict = judge(r, thresholds)
+            s = stats.setdefault(r["spec"], {"flagged": 0, "items": 0, "by_criterion": {}})
+            s["items"] += 1
+            s["flagged"] += not verdict.plausible
+            for check in verdict.failures:
+                s["by_criterion"][check.criterion.figure] = s["by_criterion"].get(check.criterion.figure, 0) + 1
+    return stats
+
+
+def roc_points(clean: list[float], bad: list[float], direction: str) -> tuple[np.ndarray, np.ndarray]:
+    sign = 1.0 if direction == "max" else -1.0
+    c = np.array([sign * v if math.isfinite(v) else -np.inf for v in clean])
+    b = np.array([sign * v if math.isfinite(v) else -np.inf for v in bad])
+    cuts = np.unique(np.concatenate([c, b, [np.inf]]))[::-1]
+    return np.array([(c >= t).mean() for t in cuts]), np.array([(b >= t).mean() for t in cuts])
+
+
+def _values(rows, spec, figure):
+    return [float("nan") if r.get(figure) is None else float(r[figure]) for r in rows if r["spec"] == spec]
+
+
+def report(rows: list[dict], clips, docs: Path | None) -> str:
+    criteria = [c for c in CRITERIA if any(c.figure in r for r in rows)]
+    specs = [c.spec for name in CORRUPTIONS for c in severities(name)]
+    lines = []
+    n_clean = sum(r["spec"] == CLEAN for r in rows)
+    lines.append(f"Clean items: {n_clean} ({len(clips)} clips x {n_clean // max(len(clips), 1)} bodies).\n")
+    lines.append("### AUROC, clean against corrupted (per criterion; 1 = separates perfectly, 0.5 = chance)\n")
+    lines.append("| corruption | " + " | ".join(c.figure for c in criteria) + " | best |")
+    lines.append("|---|" + "---:|" * (len(criteria) + 1))
+    best = {}
+    for spec in specs:
+        scores = {}
+        for c in criteria:
+            sub = [r for r in rows if c.figure in r]
+            clean_sub = [r for r in sub if r["spec"] == CLEAN]
+            scores[c.figure] = auroc(_values(clean_sub, CLEAN, c.figure), _values(sub, spec, c.figure), c.direction)
+        top = max(scores, key=lambda k: -1.0 if math.isnan(scores[k]) else scores[k])
+        best[spec] = (top, scores[top])
+        lines.append(f"| {spec} | " + " | ".join("–" if math.isnan(v) else f"{v:.3f}" for v in scores.values())
+                     + f" | {top} ({scores[top]:.3f}) |")
+    stats = loco(rows, clips)
+    lines.append("\n### Verdict, leave-one-clip-out (thresholds from the other 13 clips' clean items)\n")
+    lines.append("| items | flagged | rate | flagged by (count) |")
+    lines.append("|---|---:|---:|---|")
+    for spec in [CLEAN] + specs:
+        s = stats.get(spec)
+        if s is None:
+            continue
+        by = ", ".join(f"{k} {v}" for k, v in sorted(s["by_criterion"].items(), key=lambda kv: -kv[1]))
+        word = "clean (false positives)" if spec == CLEAN else spec
+        lines.append(f"| {word} ({s['items']}) | {s['flagged']} | {100.0 * s['flagged'] / s['items']:.1f} % | {by} |")
+    text = "\n".join(lines) + "\n"
+    if docs is not None:
+        _plots(rows, criteria, docs)
+    return text
+
+
+def _plots(rows, criteria, docs: Path) -> None:
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    names = list(CORRUPTIONS)
+    fig, axes = plt.subplots(2, 4, figsize=(16, 8))
+    for ax, name in zip(axes.flat, names):
+        spec = severities(name)[1].spec
+        for c in criteria:
+            sub = [r for r in rows if c.figure in r]
+            fpr, tpr = roc_points(_values(sub, CLEAN, c.figure), _values(sub, spec, c.figure), c.direction)
+            ax.plot(fpr, tpr, label=c.figure)
+        ax.plot([0, 1], [0, 1], "k:", lw=0.8)
+        ax.set_title(spec)
+        ax.set_xlabel("false-positive rate (clean)")
+        ax.set_ylabel("detection rate")
+    axes.flat[-1].axis("off")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    axes.flat[-1].legend(handles, labels, loc="center")
+    fig.tight_layout()
+    fig.savefig(docs / "plausibility_roc.png", dpi=80)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, help="folder for figures.jsonl (resumable)")
+    parser.add_argument("--clips", default=",".join(CALIBRATION_CLIPS))
+    parser.add_argument("--identities", default=",".join(CALIBRATION_IDENTITIES))
+    parser.add_argument("--sim-clips", default="", help="clips whose items also get the simulated figures")
+    parser.add_argument("--docs", default=None, help="folder for plausibility_roc.png (e.g. docs)")
+    parser.add_argument("--write-calibration", default=None, metavar="PATH",
+                        help="write the calibration of all clean items to PATH (eval/calibration.json)")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    clips = tuple(c for c in args.clips.split(",") if c)
+    identities = tuple(i for i in args.identities.split(",") if i)
+    rows = compute(out, clips, identities, {c for c in args.sim_clips.split(",") if c})
+    print(report(rows, clips, Path(args.docs) if args.docs else None))
+    if args.write_calibration:
+        cal = calibrate([r for r in rows if r["spec"] == CLEAN], CALIBRATION_DATA)
+        save_calibration(cal, args.write_calibration)
+        print(f"calibration ({len(cal['thresholds'])} criteria) -> {args.write_calibration}")
+        for figure, t in cal["thresholds"].items():
+            print(f"  {figure:20s} {t['threshold']:9.3f} {CRITERION[figure].unit}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

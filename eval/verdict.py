@@ -1,0 +1,331 @@
+"""The plausibility verdict: is this motion physically plausible for this body, and if not, why?
+
+A verdict checks a motion on a body against a list of **criteria**. Each criterion reads one
+**figure** (a number the harness computes), has a direction (the figure must stay at most, or
+at least, its threshold) and a threshold calibrated on clean real mocap
+(``eval/calibration.json``; :func:`calibrate`). The motion is plausible when every judged
+criterion passes; each criterion's line says its figure, its threshold and why it matters.
+
+Figures come from **sources**, each a function ``(motion, body) -> {figure: value}``:
+
+- ``kinematic`` (:func:`kinematic_figures`, seconds on CPU): the lowest vertex, foot sliding,
+  analytic ZMP against the base of support (``eval.metrics``), root and joint smoothness;
+- ``simulated`` (:func:`simulated_figures`): open-loop PD tracking in MuJoCo (``tracking``,
+  via ``eval.runner.simulation_metrics``): how long the humanoid stays up, and how much
+  residual force the assisted tracker needs.
+
+A new source (e.g. a physics projection's success and correction) is one more entry of
+``SOURCES`` and its ``Criterion`` rows; calibration and the benchmark pick them up unchanged.
+A figure that is undefined for a motion (NaN: no supported frame has a ZMP) leaves its criterion
+unjudged, and says so.
+
+Definitions of the kinematic figures (motion at its own fps; docs/plausibility.md):
+
+- ``penetrate_cm``: the Penetrate metric (``eval.metrics``): mean depth of the frames whose
+  lowest vertex is more than 5 mm under the floor; 0 when none is.
+- ``ground_gap_cm``: 10th percentile over frames of the lowest vertex's height: how far the body
+  stays above the floor when it is lowest (robust to flight phases, which are rarer).
+- ``foot_slide_cm_s``: median horizontal speed of the foot joints (ankles, toes) while in contact
+  (below their rest height + 1.5 cm in both frames of a pair; ``physics.losses``); NaN without
+  contact.
+- ``zmp_outside_pct``: share of the frames with a base of support and a ZMP whose ZMP lies
+  outside it (100 - Dyn. Stability over those frames); ``zmp_distance_cm``: median distance from
+  the ZMP to the base of support over the same frames (0 inside).
+- ``root_jump_cm``: largest distance of the root from the midpoint of its two neighbours
+  (``|x[t] - (x[t-1] + x[t+1]) / 2|``, i.e. acceleration x dt^2 / 2).
+- ``joint_jitter_deg``: median over interior frames of the mean over joints of the angle between
+  each joint's rotation and the half-way slerp of its neighbours.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import importlib.resources
+import json
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from eval.metrics import clip_metrics
+from humos_sim.data.rotations import geodesic_angle, matrix_slerp
+from humos_sim.errors import InputError
+from humos_sim.skeleton import FOOT_JOINTS
+
+CALIBRATION_FILE = "calibration.json"
+CALIBRATION_VERSION = 1
+# Ours: a threshold at the 99th percentile of the clean figures plus a 10 % margin keeps each
+# criterion's false alarms on clean mocap near 1 %, so that eight criteria together stay under
+# the 5 % false-positive budget (docs/plausibility.md measures it leave-one-clip-out).
+CALIBRATION_QUANTILE = 0.99
+CALIBRATION_MARGIN = 0.10
+GROUND_GAP_PERCENTILE = 10.0  # ours: the body's lowest 10 % of frames (flights are rarer in the clips)
+# The clean data of the calibration (docs/plausibility.md): the upright DeepMimic clips on their
+# fitted body (``source-p``) and retargeted onto these presets (``simple-p``), at 20 fps.
+CALIBRATION_CLIPS = (
+    "walk", "run", "jump", "kick", "punch", "spin", "spinkick", "dance_a", "dance_b", "walker/0walk_forward",
+    "walker/turn_left0", "walker/turn_left1", "walker/turn_right0", "walker/turn_right1",
+)
+CALIBRATION_IDENTITIES = ("source", "adult-male", "heavy-male", "short-female", "tall-male")
+
+
+@dataclasses.dataclass(frozen=True)
+class Criterion:
+    """One test of a figure: ``figure <= threshold`` (``direction="max"``) or ``>=`` (``"min"``)."""
+
+    figure: str
+    """Key of the figure in its source's dict (also the criterion's name)."""
+    source: str
+    """Key of ``SOURCES`` that computes the figure."""
+    direction: str
+    """``"max"``: implausible above the threshold; ``"min"``: below it."""
+    unit: str
+    what: str
+    """The figure in words, completing "{what} {value} {unit}, limit {threshold}"."""
+    physics: str
+    """The physical law a failure breaks."""
+    floor: float = 0.0
+    """Smallest threshold of a ``"max"`` criterion: the figure's own resolution (a clean set
+    whose figure is always 0 must not make any non-zero value a failure)."""
+
+    def passes(self, value: float, threshold: float) -> bool:
+        return value <= threshold if self.direction == "max" else value >= threshold
+
+
+CRITERIA: tuple[Criterion, ...] = (
+    # floor 0.5 cm: the Penetrate metric counts only frames deeper than CONTACT_TOL = 5 mm.
+    Criterion("penetrate_cm", "kinematic", "max", "cm", "feet sink into the floor by",
+              "non-penetration: the floor pushes the body out", floor=0.5),
+    # floor 0.5 cm: CONTACT_TOL, the metrics' contact tolerance (DESIGN.md).
+    Criterion("ground_gap_cm", "kinematic", "max", "cm", "feet float above the floor by",
+              "support: a body that never touches the floor falls", floor=0.5),
+    # floor 1 cm/s: 10 x the Skate metric's numerical zero (SKATE_SPEED_TOL, 1 mm/s).
+    Criterion("foot_slide_cm_s", "kinematic", "max", "cm/s", "feet in contact slide at",
+              "friction: a loaded foot does not slide", floor=1.0),
+    Criterion("zmp_outside_pct", "kinematic", "max", "% of supported frames", "ZMP outside the base of support on",
+              "balance: the ground reaction acts only under the feet"),
+    Criterion("zmp_distance_cm", "kinematic", "max", "cm", "ZMP lies outside the base of support by (median)",
+              "balance: the ground reaction acts only under the feet"),
+    # floor 0.5 cm: about one frame of walking-speed acceleration noise at 20 fps (ours).
+    Criterion("root_jump_cm", "kinematic", "max", "cm", "root jumps off its path by",
+              "continuity: a body cannot move a distance in no time", floor=0.5),
+    Criterion("joint_jitter_deg", "kinematic", "max", "deg", "joints jitter off their path by (median)",
+              "smoothness: joint torques are finite"),
+    Criterion("sim_fall_fraction", "simulated", "min", "of the clip", "the PD-tracked humanoid stays up for",
+              "dynamics: the body can perform the motion with its own joint torques"),
+    Criterion("sim_residual_pct_bw", "simulated", "max", "% body weight", "the assisted tracker needs a residual force of",
+              "dynamics: no external force beyond the floor's"),
+)
+CRITERION = {c.figure: c for c in CRITERIA}
+
+
+# ---- figures ---------------------------------------------------------------------------------
+def _percentile(values: np.ndarray, q: float) -> float:
+    return float(np.percentile(values, q)) if values.size else float("nan")
+
+
+def _median(values: np.ndarray) -> float:
+    return float(np.median(values)) if values.size else float("nan")
+
+
+def kinematic_figures(motion, body) -> dict[str, float]:
+    """The kinematic figures (module docstring) of ``motion`` (a Motion, >= 3 frames) on ``body``."""
+    if motion.num_frames < 3:
+        raise InputError(f"motion {motion.name!r}: expected at least 3 frames, got {motion.num_frames}")
+    dtype = body.rest_joints.dtype
+    with torch.no_grad():
+        posed = body.pose(torch.tensor(motion.root_translation, dtype=dtype),
+                          torch.tensor(motion.rotations, dtype=dtype))
+        evidence = clip_metrics(posed.vertices, posed.joints, body.posed_mass_points(posed),
+                                body.mass_point_masses.reshape(-1), motion.fps,
+                                contact_height=body.foot_contact_heights())
+    joints = posed.joints.numpy()
+    feet = joints[:, list(FOOT_JOINTS)]
+    low = feet[..., 2] < body.foot_contact_heights().numpy()
+    contact = low[1:] & low[:-1]
+    speed = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * motion.fps
+    judged = evidence.has_bos & evidence.zmp_valid
+    root = motion.root_translation
+    rot = motion.rotations
+    mid = matrix_slerp(rot[:-2], rot[2:], 0.5)
+    return {
+        "penetrate_cm": evidence.summary()["penetrate_cm"],
+        "ground_gap_cm": 100.0 * _percentile(evidence.lowest, GROUND_GAP_PERCENTILE),
+        "foot_slide_cm_s": 100.0 * _median(speed[contact]),
+        "zmp_outside_pct": 100.0 * float((~evidence.stable[judged]).mean()) if judged.any() else float("nan"),
+        "zmp_distance_cm": 100.0 * _median(evidence.bos_distance[judged]),
+        "root_jump_cm": 100.0 * float(np.linalg.norm(root[1:-1] - (root[:-2] + root[2:]) / 2.0, axis=-1).max()),
+        "joint_jitter_deg": math.degrees(float(np.median(geodesic_angle(mid, rot[1:-1]).mean(-1)))),
+    }
+
+
+def simulated_figures(motion, body) -> dict[str, float]:
+    """``sim_fall_fraction``: the share of the clip the unassisted PD tracker stays up (1: the
+    whole clip); ``sim_residual_pct_bw``: mean residual force of the assisted tracker (% body
+    weight; the stiff default assist, ``tracking.TrackConfig``)."""
+    from eval.runner import simulation_metrics  # noqa: PLC0415
+
+    row, _ = simulation_metrics(body, motion)
+    fall = row["sim_unassisted_time_to_fall_s"]
+    return {
+        "sim_fall_fraction": 1.0 if row["sim_unassisted_success"] or fall is None else fall / motion.duration,
+        "sim_residual_pct_bw": float(row["sim_assisted_residual_force_pct_bw"]),
+    }
+
+
+SOURCES: dict[str, Callable[..., dict[str, float]]] = {
+    "kinematic": kinematic_figures,
+    "simulated": simulated_figures,
+}
+
+
+def figures(motion, body, sources: Sequence[str] = ("kinematic", "simulated")) -> dict[str, float]:
+    """All figures of the given sources."""
+    out: dict[str, float] = {}
+    for name in sources:
+        out.update(SOURCES[name](motion, body))
+    return out
+
+
+# ---- calibration -----------------------------------------------------------------------------
+def threshold(criterion: Criterion, clean: Sequence[float], quantile: float = CALIBRATION_QUANTILE,
+              margin: float = CALIBRATION_MARGIN) -> float:
+    """The threshold of ``criterion`` on clean values: their ``quantile`` (1 - ``quantile`` for a
+    ``"min"`` criterion) widened by ``margin``; NaN values are left out."""
+    values = np.asarray([v for v in clean if v is not None and math.isfinite(v)], dtype=np.float64)
+    if values.size == 0:
+        raise ValueError(f"no finite clean value of {criterion.figure!r} to calibrate on")
+    if criterion.direction == "max":
+        return max(criterion.floor, float(np.quantile(values, quantile)) * (1.0 + margin))
+    return float(np.quantile(values, 1.0 - quantile)) * (1.0 - margin)
+
+
+def calibrate(clean_rows: Sequence[dict], data: str, quantile: float = CALIBRATION_QUANTILE,
+              margin: float = CALIBRATION_MARGIN) -> dict:
+    """A calibration (the JSON of ``eval/calibration.json``) from clean figure rows: every
+    criterion with at least one finite clean value gets a threshold."""
+    thresholds = {}
+    for c in CRITERIA:
+        values = [row[c.figure] for row in clean_rows if c.figure in row]
+        finite = [v for v in values if v is not None and math.isfinite(v)]
+        if not finite:
+            continue
+        thresholds[c.figure] = {
+            "threshold": threshold(c, finite, quantile, margin), "clean_items": len(finite),
+            "clean_median": float(np.median(finite)), "clean_min": float(min(finite)), "clean_max": float(max(finite)),
+        }
+    return {
+        "version": CALIBRATION_VERSION, "date": datetime.date.today().isoformat(), "data": data,
+        "quantile": quantile, "margin": margin, "thresholds": thresholds,
+    }
+
+
+def default_calibration_path() -> Path:
+    return Path(str(importlib.resources.files("eval").joinpath(CALIBRATION_FILE)))
+
+
+def load_calibration(path: str | Path | None = None) -> dict:
+    """The calibration JSON (default: the one shipped in the package)."""
+    path = default_calibration_path() if path is None else Path(path)
+    if not path.is_file():
+        raise InputError(f"calibration file {str(path)!r} does not exist (make one: humos-sim check --calibrate)")
+    try:
+        cal = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError(f"calibration file {str(path)!r} is not valid JSON: {exc}") from None
+    if not isinstance(cal, dict) or cal.get("version") != CALIBRATION_VERSION or "thresholds" not in cal:
+        raise InputError(f"calibration file {str(path)!r}: expected version {CALIBRATION_VERSION} with 'thresholds'")
+    return cal
+
+
+def save_calibration(calibration: dict, path: str | Path) -> Path:
+    from humos_sim.io import atomic_write_bytes  # noqa: PLC0415
+
+    atomic_write_bytes(path, (json.dumps(calibration, indent=2) + "\n").encode())
+    return Path(path)
+
+
+# ---- verdict ---------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Check:
+    """One criterion's outcome: ``passed`` is None when the figure is undefined (not judged)."""
+
+    criterion: Criterion
+    value: float
+    threshold: float
+    passed: bool | None
+
+    @property
+    def reason(self) -> str:
+        c = self.criterion
+        if self.passed is None:
+            return f"{c.figure}: undefined for this motion (not judged)"
+        scale = 100.0 if c.figure == "sim_fall_fraction" else 1.0
+        unit = "%" if c.figure == "sim_fall_fraction" else f" {c.unit}"
+        word = "limit" if c.direction == "max" else "at least"
+        return f"{c.what} {self.value * scale:.1f}{unit}, {word} {self.threshold * scale:.1f}"
+
+    def to_dict(self) -> dict:
+        return {"criterion": self.criterion.figure, "source": self.criterion.source,
+                "direction": self.criterion.direction, "unit": self.criterion.unit,
+                "value": self.value if math.isfinite(self.value) else None, "threshold": self.threshold,
+                "passed": self.passed, "reason": self.reason, "physics": self.criterion.physics}
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    checks: tuple[Check, ...]
+
+    @property
+    def plausible(self) -> bool:
+        return all(c.passed is not False for c in self.checks)
+
+    @property
+    def failures(self) -> tuple[Check, ...]:
+        return tuple(c for c in self.checks if c.passed is False)
+
+    def to_dict(self) -> dict:
+        return {"plausible": self.plausible, "reasons": [c.reason for c in self.failures],
+                "criteria": [c.to_dict() for c in self.checks]}
+
+
+def judge(values: dict[str, float], thresholds: dict[str, float]) -> Verdict:
+    """The verdict of figure ``values`` against ``{figure: threshold}`` (criteria in ``CRITERIA``
+    order; a criterion without a value or a threshold is left out)."""
+    checks = []
+    for c in CRITERIA:
+        if c.figure not in values or c.figure not in thresholds:
+            continue
+        value = values[c.figure]
+        value = float("nan") if value is None else float(value)
+        passed = c.passes(value, thresholds[c.figure]) if math.isfinite(value) else None
+        checks.append(Check(c, value, float(thresholds[c.figure]), passed))
+    return Verdict(tuple(checks))
+
+
+def calibrated_thresholds(calibration: dict) -> dict[str, float]:
+    return {k: float(v["threshold"]) for k, v in calibration["thresholds"].items()}
+
+
+# ---- the clean data --------------------------------------------------------------------------
+def clean_motions(clips: Sequence[str] = CALIBRATION_CLIPS, identities: Sequence[str] = CALIBRATION_IDENTITIES):
+    """Yield ``(clip, identity label, motion, body)``: each clip at the learning rate (20 fps),
+    fitted to the body's feet (``humos_sim.data.contact.plant_feet``) on its own fitted body
+    (identity ``source``: eval.runner's ``source-p``) or on a preset (``simple-p``)."""
+    from humos_sim.body import Identity, load_body  # noqa: PLC0415
+    from humos_sim.constants import LEARNING_FPS  # noqa: PLC0415
+    from humos_sim.data import load_motion  # noqa: PLC0415
+    from humos_sim.data.contact import plant_feet  # noqa: PLC0415
+    from humos_sim.data.preprocess import resample  # noqa: PLC0415
+
+    bodies = {}
+    for clip in clips:
+        motion = resample(load_motion(f"deepmimic:{clip}"), LEARNING_FPS)
+        for spec in identities:
+            identity = motion.source_identity if spec == "source" else Identity.parse(spec)
+            if spec not in bodies:
+                bodies[spec] = load_body(identity)
+            yield clip, spec, plant_feet(motion, bodies[spec]), bodies[spec]

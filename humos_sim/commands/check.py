@@ -1,0 +1,109 @@
+"""``humos-sim check``: is a motion physically plausible for a body? A verdict with its reasons.
+
+``check MOTION... --identity ID [--json] [--no-sim] [--plant] [--calibration PATH]`` judges each
+MOTION (anything ``humos_sim.data.load_motion`` accepts), resampled to 20 fps, on the identity's
+body against the calibrated criteria of ``eval.verdict`` (thresholds: ``eval/calibration.json``):
+plausible when every criterion passes, else the reasons ("feet float 4.1 cm above the floor,
+limit 0.6"). ``--no-sim`` skips the simulated criteria (PD tracking in MuJoCo), which the shipped
+calibration may not cover. ``--plant`` first fits the motion to the body's feet
+(``humos_sim.data.contact.plant_feet``), as the calibration's clean data were: use it for mocap
+retargeted from another skeleton, not for a generator's output, whose contacts are under test.
+
+``check --calibrate [--calibration PATH] [--no-sim]`` re-calibrates on the clean data
+(``eval.verdict.clean_motions``) and writes the calibration (default: the packaged file).
+The JSON output is documented in docs/CONTRACTS.md. Exit status: 0 when every motion is
+plausible, 1 when one is not, 2 for bad input.
+"""
+
+from __future__ import annotations
+
+from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("motions", metavar="MOTION", nargs="*", help=MOTION_HELP)
+    add_identity_argument(parser, required=False)
+    parser.add_argument("--json", action="store_true", help="print the verdicts as JSON")
+    parser.add_argument("--no-sim", action="store_true", help="kinematic criteria only (no MuJoCo tracking)")
+    parser.add_argument("--plant", action="store_true",
+                        help="fit the motion to the body's feet first (ground per clip, planted feet on the floor)")
+    parser.add_argument("--calibration", default=None, metavar="PATH",
+                        help="calibration JSON (default: the packaged eval/calibration.json)")
+    parser.add_argument("--calibrate", action="store_true",
+                        help="re-calibrate the thresholds on the clean data and write --calibration")
+
+
+def _calibrate(args) -> int:
+    from eval.verdict import (  # noqa: PLC0415
+        CALIBRATION_CLIPS,
+        CALIBRATION_IDENTITIES,
+        calibrate,
+        clean_motions,
+        default_calibration_path,
+        figures,
+        save_calibration,
+    )
+
+    sources = ("kinematic",) if args.no_sim else ("kinematic", "simulated")
+    rows = [figures(motion, body, sources) for _, _, motion, body in clean_motions()]
+    data = (f"clips {', '.join(CALIBRATION_CLIPS)} at 20 fps, feet planted (humos_sim.data.contact.plant_feet) on "
+            f"{', '.join(CALIBRATION_IDENTITIES)} (source = each clip's fitted body); humos-sim check --calibrate")
+    path = save_calibration(calibrate(rows, data), args.calibration or default_calibration_path())
+    print(f"calibration of {len(rows)} clean items -> {path}")
+    return 0
+
+
+def run(args) -> int:
+    from humos_sim.errors import InputError  # noqa: PLC0415
+
+    if args.calibrate:
+        return _calibrate(args)
+    if not args.motions:
+        raise InputError("MOTION: expected at least one motion (or --calibrate)")
+    if args.identity is None:
+        raise InputError("--identity: required to judge a motion")
+    from eval.verdict import (  # noqa: PLC0415
+        CRITERIA,
+        calibrated_thresholds,
+        figures,
+        judge,
+        load_calibration,
+    )
+    from humos_sim.body import Identity, load_body  # noqa: PLC0415
+    from humos_sim.constants import LEARNING_FPS  # noqa: PLC0415
+    from humos_sim.data import load_motion  # noqa: PLC0415
+    from humos_sim.data.contact import plant_feet  # noqa: PLC0415
+    from humos_sim.data.preprocess import resample  # noqa: PLC0415
+
+    calibration = load_calibration(args.calibration)
+    thresholds = calibrated_thresholds(calibration)
+    sources = [s for s in dict.fromkeys(c.source for c in CRITERIA if c.figure in thresholds)
+               if not (args.no_sim and s == "simulated")]
+    identity = Identity.parse(args.identity)
+    body = load_body(identity)
+    results = []
+    for spec in args.motions:
+        motion = resample(load_motion(spec), LEARNING_FPS)
+        if args.plant:
+            motion = plant_feet(motion, body)
+        verdict = judge(figures(motion, body, sources), thresholds)
+        results.append({"motion": spec, "name": motion.name, "frames": motion.num_frames, "fps": motion.fps,
+                        **verdict.to_dict()})
+    uncalibrated = [c.figure for c in CRITERIA if c.figure not in thresholds]
+    out = {"identity": identity.label, "sources": sources, "planted": bool(args.plant),
+           "calibration": {"date": calibration.get("date"), "data": calibration.get("data"),
+                           "quantile": calibration.get("quantile"), "margin": calibration.get("margin")},
+           "not_calibrated": uncalibrated, "motions": results}
+    status = 0 if all(r["plausible"] for r in results) else 1
+    if args.json:
+        print_json(out)
+        return status
+    for r in results:
+        word = "plausible" if r["plausible"] else "IMPLAUSIBLE"
+        print(f"{r['motion']} on {identity.label}: {word}")
+        for c in r["criteria"]:
+            mark = {True: "pass", False: "FAIL", None: "n/a "}[c["passed"]]
+            print(f"  [{mark}] {c['criterion']:18s} {c['reason']}")
+    if uncalibrated:
+        print(f"(not calibrated, not judged: {', '.join(uncalibrated)})")
+    return status
