@@ -17,6 +17,7 @@ Usage::
 
     python benchmarks/plausibility.py --out runs/plausibility                 # kinematic (~10 min, 1 core)
     python benchmarks/plausibility.py --out runs/plausibility --sim-clips walk,punch,kick  # + simulated on a subset
+    python benchmarks/plausibility.py --out runs/plausibility --sim-clips all --jobs 16     # everything
     python benchmarks/plausibility.py --out runs/plausibility --docs docs      # tables + PNGs for docs/
 
 Figures are appended per item to ``figures.jsonl`` under ``--out`` (resumable: a re-run
@@ -58,8 +59,30 @@ def item_key(clip: str, identity: str, spec: str) -> str:
     return f"{clip}|{identity}|{spec}"
 
 
-def compute(out: Path, clips, identities, sim_clips: set[str]) -> list[dict]:
-    """All rows (clean and corrupted), computing the ones not yet in ``figures.jsonl``."""
+def _item_rows(task) -> list[dict]:
+    """Rows of one (clip, identity): its clean item and every corruption (those not in ``done``)."""
+    clip, identity, sources, done = task
+    import torch  # noqa: PLC0415
+
+    torch.set_num_threads(1)
+    corruption = {c.spec: c for name in CORRUPTIONS for c in severities(name)}
+    rows = []
+    for _, _, motion, body in clean_motions((clip,), (identity,)):
+        for spec in [CLEAN, *corruption]:
+            key = item_key(clip, identity, spec)
+            if key in done:
+                continue
+            m = motion if spec == CLEAN else corruption[spec].apply(motion)
+            rows.append({"key": key, "clip": clip, "identity": identity, "spec": spec,
+                         "corruption": spec.split(":")[0], **figures(m, body, sources)})
+    return rows
+
+
+def compute(out: Path, clips, identities, sim_clips: set[str], jobs: int = 1) -> list[dict]:
+    """All rows (clean and corrupted), computing the ones not yet in ``figures.jsonl`` (``jobs``
+    processes, one (clip, identity) at a time each)."""
+    import multiprocessing  # noqa: PLC0415
+
     path = out / "figures.jsonl"
     done = {}
     if path.is_file():
@@ -69,22 +92,26 @@ def compute(out: Path, clips, identities, sim_clips: set[str]) -> list[dict]:
             except json.JSONDecodeError:
                 continue
             done[row["key"]] = row
-    specs = [CLEAN] + [c.spec for name in CORRUPTIONS for c in severities(name)]
-    corruption = {c.spec: c for name in CORRUPTIONS for c in severities(name)}
+    tasks = []
+    for clip in clips:
+        sources = ("kinematic", "simulated") if clip in sim_clips else ("kinematic",)
+        wanted = {c.figure for c in CRITERIA if c.source in sources}
+        for identity in identities:
+            complete = {k for k, r in done.items() if r["clip"] == clip and r["identity"] == identity
+                        and wanted <= set(r)}
+            if len(complete) < 1 + 2 * len(CORRUPTIONS):
+                tasks.append((clip, identity, sources, complete))
     with open(path, "a") as f:
-        for clip, identity, motion, body in clean_motions(clips, identities):
-            sources = ("kinematic", "simulated") if clip in sim_clips else ("kinematic",)
-            for spec in specs:
-                key = item_key(clip, identity, spec)
-                if key in done and all(c.figure in done[key] for c in CRITERIA if c.source in sources):
-                    continue
-                m = motion if spec == CLEAN else corruption[spec].apply(motion)
-                row = {"key": key, "clip": clip, "identity": identity, "spec": spec,
-                       "corruption": spec.split(":")[0], **figures(m, body, sources)}
-                done[key] = row
+        pool = multiprocessing.get_context("spawn").Pool(jobs) if jobs > 1 else None
+        results = pool.imap_unordered(_item_rows, tasks) if pool else map(_item_rows, tasks)
+        for rows in results:
+            for row in rows:
+                done[row["key"]] = row
                 f.write(json.dumps(row) + "\n")
-                f.flush()
-                print(key, file=sys.stderr)
+            f.flush()
+            print(f"{rows[0]['clip']}|{rows[0]['identity']}: {len(rows)} items" if rows else "-", file=sys.stderr)
+        if pool:
+            pool.close()
     return [row for row in done.values() if row["clip"] in clips and row["identity"] in identities]
 
 
@@ -200,6 +227,7 @@ def main(argv=None) -> int:
     parser.add_argument("--clips", default=",".join(CALIBRATION_CLIPS))
     parser.add_argument("--identities", default=",".join(CALIBRATION_IDENTITIES))
     parser.add_argument("--sim-clips", default="", help="clips whose items also get the simulated figures")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes")
     parser.add_argument("--docs", default=None, help="folder for plausibility_roc.png (e.g. docs)")
     parser.add_argument("--write-calibration", default=None, metavar="PATH",
                         help="write the calibration of all clean items to PATH (eval/calibration.json)")
@@ -208,7 +236,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     clips = tuple(c for c in args.clips.split(",") if c)
     identities = tuple(i for i in args.identities.split(",") if i)
-    rows = compute(out, clips, identities, {c for c in args.sim_clips.split(",") if c})
+    sim_clips = set(clips) if args.sim_clips == "all" else {c for c in args.sim_clips.split(",") if c}
+    rows = compute(out, clips, identities, sim_clips, args.jobs)
     print(report(rows, clips, Path(args.docs) if args.docs else None))
     if args.write_calibration:
         cal = calibrate([r for r in rows if r["spec"] == CLEAN], CALIBRATION_DATA)

@@ -25,12 +25,20 @@ Definitions of the kinematic figures (motion at its own fps; docs/plausibility.m
   lowest vertex is more than 5 mm under the floor; 0 when none is.
 - ``ground_gap_cm``: 10th percentile over frames of the lowest vertex's height: how far the body
   stays above the floor when it is lowest (robust to flight phases, which are rarer).
-- ``foot_slide_cm_s``: median horizontal speed of the foot joints (ankles, toes) while in contact
-  (below their rest height + 1.5 cm in both frames of a pair; ``physics.losses``); NaN without
-  contact.
+- ``foot_slide_cm_s``: over the frame pairs with a foot joint (ankles, toes) in contact (below its
+  rest height + 1.5 cm in both frames; ``physics.losses``), the median horizontal speed of the
+  slowest joint in contact: a body on the floor has a foot that stays put (the pivot of a turn
+  included), while a sliding body has none; NaN without contact.
+- ``friction_p90``: over the supported frames (some vertex low and slow: the base of support),
+  the 90th percentile of the friction coefficient the CoM's acceleration needs,
+  ``|a_xy| / (g + a_z)`` (capped at ``FRICTION_CAP`` where the floor would have to pull).
 - ``zmp_outside_pct``: share of the frames with a base of support and a ZMP whose ZMP lies
   outside it (100 - Dyn. Stability over those frames); ``zmp_distance_cm``: median distance from
-  the ZMP to the base of support over the same frames (0 inside).
+  the ZMP to the base of support over the same frames (0 inside). Both are reported with their
+  calibrated limits but not judged (``Criterion.judged``): on clean mocap at 20 fps the analytic
+  ZMP lies outside the base of support on 60-100 % of the frames (its second differences amplify
+  the capture's noise), so their limits sit where no corruption reaches them alone
+  (docs/plausibility.md).
 - ``root_jump_cm``: largest distance of the root from the midpoint of its two neighbours
   (``|x[t] - (x[t-1] + x[t+1]) / 2|``, i.e. acceleration x dt^2 / 2).
 - ``joint_jitter_deg``: median over interior frames of the mean over joints of the angle between
@@ -51,18 +59,24 @@ import numpy as np
 import torch
 
 from eval.metrics import clip_metrics
+from humos_sim.constants import GRAVITY
 from humos_sim.data.rotations import geodesic_angle, matrix_slerp
 from humos_sim.errors import InputError
+from humos_sim.physics.zmp import center_of_mass
 from humos_sim.skeleton import FOOT_JOINTS
 
 CALIBRATION_FILE = "calibration.json"
 CALIBRATION_VERSION = 1
-# Ours: a threshold at the 99th percentile of the clean figures plus a 10 % margin keeps each
-# criterion's false alarms on clean mocap near 1 %, so that eight criteria together stay under
-# the 5 % false-positive budget (docs/plausibility.md measures it leave-one-clip-out).
+# Ours: a threshold at the 99th percentile of the clean figures plus a 25 % margin. Without the
+# margin, a clip livelier than all the others (the spin kick's joints move 2.96 deg per frame off
+# their path, the next clip's 2.54) reads implausible when it is left out of the calibration:
+# leave-one-clip-out the verdict flags 15.7 % of the clean items with a 10 % margin, 2.9 % with
+# 25 %, with the same detection rates but for speed:2 (docs/plausibility.md).
 CALIBRATION_QUANTILE = 0.99
-CALIBRATION_MARGIN = 0.10
+CALIBRATION_MARGIN = 0.25
 GROUND_GAP_PERCENTILE = 10.0  # ours: the body's lowest 10 % of frames (flights are rarer in the clips)
+FRICTION_PERCENTILE = 90.0  # ours: the 10 % hardest supported frames, robust to single-frame noise
+FRICTION_CAP = 10.0  # ours: "the floor would have to pull" (g + a_z <= g / FRICTION_CAP) reads as 10
 # The clean data of the calibration (docs/plausibility.md): the upright DeepMimic clips on their
 # fitted body (``source-p``) and retargeted onto these presets (``simple-p``), at 20 fps.
 CALIBRATION_CLIPS = (
@@ -90,6 +104,8 @@ class Criterion:
     floor: float = 0.0
     """Smallest threshold of a ``"max"`` criterion: the figure's own resolution (a clean set
     whose figure is always 0 must not make any non-zero value a failure)."""
+    judged: bool = True
+    """False: reported with its calibrated limit, but not part of the verdict."""
 
     def passes(self, value: float, threshold: float) -> bool:
         return value <= threshold if self.direction == "max" else value >= threshold
@@ -105,10 +121,13 @@ CRITERIA: tuple[Criterion, ...] = (
     # floor 1 cm/s: 10 x the Skate metric's numerical zero (SKATE_SPEED_TOL, 1 mm/s).
     Criterion("foot_slide_cm_s", "kinematic", "max", "cm/s", "feet in contact slide at",
               "friction: a loaded foot does not slide", floor=1.0),
+    # floor 0.3: a friction coefficient every floor offers (shoe on concrete ~0.6-0.8, ours).
+    Criterion("friction_p90", "kinematic", "max", "", "the CoM's acceleration needs a friction coefficient of",
+              "friction: the floor pushes sideways at most mu times its normal force", floor=0.3),
     Criterion("zmp_outside_pct", "kinematic", "max", "% of supported frames", "ZMP outside the base of support on",
-              "balance: the ground reaction acts only under the feet"),
+              "balance: the ground reaction acts only under the feet", judged=False),
     Criterion("zmp_distance_cm", "kinematic", "max", "cm", "ZMP lies outside the base of support by (median)",
-              "balance: the ground reaction acts only under the feet"),
+              "balance: the ground reaction acts only under the feet", judged=False),
     # floor 0.5 cm: about one frame of walking-speed acceleration noise at 20 fps (ours).
     Criterion("root_jump_cm", "kinematic", "max", "cm", "root jumps off its path by",
               "continuity: a body cannot move a distance in no time", floor=0.5),
@@ -142,11 +161,18 @@ def kinematic_figures(motion, body) -> dict[str, float]:
         evidence = clip_metrics(posed.vertices, posed.joints, body.posed_mass_points(posed),
                                 body.mass_point_masses.reshape(-1), motion.fps,
                                 contact_height=body.foot_contact_heights())
+        com = center_of_mass(body.posed_mass_points(posed), body.mass_point_masses.reshape(-1)).numpy()
     joints = posed.joints.numpy()
     feet = joints[:, list(FOOT_JOINTS)]
     low = feet[..., 2] < body.foot_contact_heights().numpy()
     contact = low[1:] & low[:-1]
     speed = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * motion.fps
+    slowest = np.where(contact, speed, np.inf).min(-1)[contact.any(-1)]
+    accel = (com[2:] - 2.0 * com[1:-1] + com[:-2]) * motion.fps**2
+    load = GRAVITY + accel[:, 2]
+    friction = np.where(load > GRAVITY / FRICTION_CAP,
+                        np.linalg.norm(accel[:, :2], axis=-1) / np.maximum(load, 1e-12), FRICTION_CAP)
+    friction = np.minimum(friction, FRICTION_CAP)[evidence.has_bos]
     judged = evidence.has_bos & evidence.zmp_valid
     root = motion.root_translation
     rot = motion.rotations
@@ -154,7 +180,8 @@ def kinematic_figures(motion, body) -> dict[str, float]:
     return {
         "penetrate_cm": evidence.summary()["penetrate_cm"],
         "ground_gap_cm": 100.0 * _percentile(evidence.lowest, GROUND_GAP_PERCENTILE),
-        "foot_slide_cm_s": 100.0 * _median(speed[contact]),
+        "foot_slide_cm_s": 100.0 * _median(slowest),
+        "friction_p90": _percentile(friction, FRICTION_PERCENTILE),
         "zmp_outside_pct": 100.0 * float((~evidence.stable[judged]).mean()) if judged.any() else float("nan"),
         "zmp_distance_cm": 100.0 * _median(evidence.bos_distance[judged]),
         "root_jump_cm": 100.0 * float(np.linalg.norm(root[1:-1] - (root[:-2] + root[2:]) / 2.0, axis=-1).max()),
@@ -264,7 +291,7 @@ class Check:
         if self.passed is None:
             return f"{c.figure}: undefined for this motion (not judged)"
         scale = 100.0 if c.figure == "sim_fall_fraction" else 1.0
-        unit = "%" if c.figure == "sim_fall_fraction" else f" {c.unit}"
+        unit = "%" if c.figure == "sim_fall_fraction" else (f" {c.unit}" if c.unit else "")
         word = "limit" if c.direction == "max" else "at least"
         return f"{c.what} {self.value * scale:.1f}{unit}, {word} {self.threshold * scale:.1f}"
 
@@ -272,7 +299,8 @@ class Check:
         return {"criterion": self.criterion.figure, "source": self.criterion.source,
                 "direction": self.criterion.direction, "unit": self.criterion.unit,
                 "value": self.value if math.isfinite(self.value) else None, "threshold": self.threshold,
-                "passed": self.passed, "reason": self.reason, "physics": self.criterion.physics}
+                "passed": self.passed, "judged": self.criterion.judged, "reason": self.reason,
+                "physics": self.criterion.physics}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -281,11 +309,12 @@ class Verdict:
 
     @property
     def plausible(self) -> bool:
-        return all(c.passed is not False for c in self.checks)
+        return not self.failures
 
     @property
     def failures(self) -> tuple[Check, ...]:
-        return tuple(c for c in self.checks if c.passed is False)
+        """The judged criteria that failed."""
+        return tuple(c for c in self.checks if c.passed is False and c.criterion.judged)
 
     def to_dict(self) -> dict:
         return {"plausible": self.plausible, "reasons": [c.reason for c in self.failures],

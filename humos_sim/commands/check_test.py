@@ -1,0 +1,72 @@
+"""``humos-sim check``: a verdict per motion with every criterion, on the loaders' formats."""
+
+import json
+
+import numpy as np
+import pytest
+
+from eval.verdict import CRITERIA
+from humos_sim import cli
+from humos_sim.data import deepmimic as dm
+
+FITTED = ",".join(f"{k}={v}" for k, v in dm.SOURCE_PHENOTYPES.items())
+KINEMATIC = {c.figure for c in CRITERIA if c.source == "kinematic"}
+
+
+def _check(capsys, *argv):
+    status = cli.main(["check", *argv, "--no-sim", "--json"])
+    return status, json.loads(capsys.readouterr().out)
+
+
+def test_planted_clip_is_plausible_and_a_corrupted_one_is_not(tmp_path, capsys):
+    from eval.corruptions import parse_corruption  # noqa: PLC0415
+    from humos_sim.data import load_motion  # noqa: PLC0415
+
+    sunk = parse_corruption("sink:0.1").apply(load_motion("deepmimic:walk"))
+    sunk.save(tmp_path / "sunk.npz")
+    status, out = _check(capsys, "deepmimic:walk", str(tmp_path / "sunk.npz"), "--identity", FITTED, "--plant")
+    assert status == 0 and out["planted"] and out["sources"] == ["kinematic"]
+    walk, sunk_row = out["motions"]
+    assert walk["plausible"] and {c["criterion"] for c in walk["criteria"]} == KINEMATIC
+    assert all(c["passed"] and c["value"] <= c["threshold"] for c in walk["criteria"] if c["direction"] == "max")
+    # planting lifts a sunk clip back onto the floor: the same clip unplanted is the corrupted one
+    assert sunk_row["plausible"]
+    status, out = _check(capsys, str(tmp_path / "sunk.npz"), "--identity", FITTED)
+    assert status == 1 and not out["motions"][0]["plausible"]
+    assert any(r.startswith("feet sink into the floor by") for r in out["motions"][0]["reasons"])
+
+
+def test_check_reads_joint_positions_and_bvh(tmp_path, capsys, adult_male_body):
+    import torch  # noqa: PLC0415
+
+    from humos_sim.data import load_motion  # noqa: PLC0415
+    from humos_sim.data.preprocess import resample  # noqa: PLC0415
+
+    walk = resample(load_motion("deepmimic:walk"), 20)
+    with torch.no_grad():
+        joints = adult_male_body.pose(torch.tensor(walk.root_translation), torch.tensor(walk.rotations)).joints
+    np.save(tmp_path / "walk.npy", joints.numpy())
+    assert cli.main(["motion", "convert", "deepmimic:walk", str(tmp_path / "walk.bvh")]) == 0
+    capsys.readouterr()
+    status, out = _check(capsys, str(tmp_path / "walk.npy"), str(tmp_path / "walk.bvh"), "--identity", "adult-male")
+    assert status in (0, 1) and len(out["motions"]) == 2
+    for row in out["motions"]:
+        assert {c["criterion"] for c in row["criteria"]} == KINEMATIC
+        assert row["plausible"] == (not row["reasons"])
+
+
+def test_check_text_output_names_value_threshold_and_verdict(capsys):
+    assert cli.main(["check", "deepmimic:walk", "--identity", FITTED, "--plant", "--no-sim"]) == 0
+    text = capsys.readouterr().out
+    assert "deepmimic:walk on " in text and ": plausible" in text
+    assert "[pass] ground_gap_cm" in text and ", limit " in text
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--identity", "adult-male"], "expected at least one motion"),
+    (["deepmimic:walk"], "--identity"),
+    (["deepmimic:walk", "--identity", "adult-male", "--calibration", "missing.json"], "does not exist"),
+])
+def test_bad_input_is_a_clear_error(capsys, argv, message):
+    assert cli.main(["check", *argv, "--no-sim"]) == 2
+    assert message in capsys.readouterr().err
