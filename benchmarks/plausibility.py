@@ -129,7 +129,9 @@ def auroc(clean: list[float], bad: list[float], direction: str) -> float:
 
 
 def loco(rows: list[dict], clips) -> dict[str, dict]:
-    """Leave-one-clip-out verdicts: spec -> {"flagged": n, "items": n, "by_criterion": {figure: n}}."""
+    """Leave-one-clip-out verdicts of the items of each clip in ``clips``, thresholds calibrated on
+    the clean rows of every other clip (a figure on the rows that have it): spec -> {"flagged": n,
+    "items": n, "by_criterion": {figure: n}}."""
     stats: dict[str, dict] = {}
     for held in clips:
         train = [r for r in rows if r["spec"] == CLEAN and r["clip"] != held]
@@ -178,21 +180,30 @@ def report(rows: list[dict], clips, docs: Path | None) -> str:
         best[spec] = (top, scores[top])
         lines.append(f"| {spec} | " + " | ".join("–" if math.isnan(v) else f"{v:.3f}" for v in scores.values())
                      + f" | {top} ({scores[top]:.3f}) |")
+    kinematic = [{k: v for k, v in r.items() if not k.startswith("sim_")} for r in rows]
+    lines += _loco_table(kinematic, clips, specs, f"kinematic criteria, {len(clips)} clips")
+    simulated = sorted({r["clip"] for r in rows if "sim_fall_fraction" in r})
+    if simulated:  # held out: the simulated clips; thresholds from all other clips that have the figure
+        lines += _loco_table(kinematic, simulated, specs, f"kinematic criteria, held out: {', '.join(simulated)}")
+        lines += _loco_table(rows, simulated, specs, f"kinematic + simulated criteria, held out: {', '.join(simulated)}")
+    text = "\n".join(lines) + "\n"
+    if docs is not None:
+        _plots(rows, criteria, docs)
+    return text
+
+
+def _loco_table(rows, clips, specs, title: str) -> list[str]:
     stats = loco(rows, clips)
-    lines.append("\n### Verdict, leave-one-clip-out (thresholds from the other 13 clips' clean items)\n")
-    lines.append("| items | flagged | rate | flagged by (count) |")
-    lines.append("|---|---:|---:|---|")
-    for spec in [CLEAN] + specs:
+    lines = [f"\n### Verdict, leave-one-clip-out ({title}; thresholds from the other clips' clean items)\n",
+             "| items | flagged | rate | flagged by (count) |", "|---|---:|---:|---|"]
+    for spec in [CLEAN, *specs]:
         s = stats.get(spec)
         if s is None:
             continue
         by = ", ".join(f"{k} {v}" for k, v in sorted(s["by_criterion"].items(), key=lambda kv: -kv[1]))
         word = "clean (false positives)" if spec == CLEAN else spec
         lines.append(f"| {word} ({s['items']}) | {s['flagged']} | {100.0 * s['flagged'] / s['items']:.1f} % | {by} |")
-    text = "\n".join(lines) + "\n"
-    if docs is not None:
-        _plots(rows, criteria, docs)
-    return text
+    return lines
 
 
 def _plots(rows, criteria, docs: Path) -> None:

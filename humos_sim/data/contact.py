@@ -19,8 +19,10 @@ hangs above or sinks below z = 0 by a few centimetres, and by a different amount
    everything above it are unchanged; the knee cannot bend backwards, so a foot out of the
    straight leg's reach keeps the rest of its height. Two passes (the skinned sole is not a
    rigid part of the ankle).
-
-Nothing changes horizontally: feet that slide in the capture still slide (Skate measures it).
+4. **Foot lock.** In each stretch of frames where a foot is planted, the sole vertex it stands
+   on (the lowest in its most planted frame) is held at its weighted mean position, again by the
+   leg IK and in proportion to the weight: a foot that slides in the capture (the other leg
+   lengths of the new body make it slide) stands still where it is planted.
 """
 
 from __future__ import annotations
@@ -47,8 +49,8 @@ MIN_BEND = 1e-3  # rad, ours: keep the knee this far from straight so its hinge 
 LEGS = {side: tuple(JOINT_INDEX[f"{side}_{j}"] for j in ("hip", "knee", "ankle", "foot")) for side in "lr"}
 
 
-def foot_heights(motion: Motion, body, chunk: int = POSE_CHUNK) -> dict[str, np.ndarray]:
-    """Per foot (``"l"``, ``"r"``): the lowest vertex of its ankle and foot segments, (T, 3) [m]."""
+def foot_vertices(motion: Motion, body, chunk: int = POSE_CHUNK) -> dict[str, np.ndarray]:
+    """Per foot (``"l"``, ``"r"``): the posed vertices of its ankle and foot segments, (T, V_f, 3) [m]."""
     seg = _to_numpy(body.vertex_segment)
     masks = {side: np.isin(seg, leg[2:]) for side, leg in LEGS.items()}
     if not all(m.any() for m in masks.values()):
@@ -58,9 +60,18 @@ def foot_heights(motion: Motion, body, chunk: int = POSE_CHUNK) -> dict[str, np.
         verts = _to_numpy(_pose(body, motion.root_translation[start:start + chunk],
                                 motion.rotations[start:start + chunk]).vertices)
         for side, mask in masks.items():
-            foot = verts[:, mask]
-            out[side].append(foot[np.arange(len(foot)), foot[..., 2].argmin(-1)])
+            out[side].append(verts[:, mask])
     return {side: np.concatenate(parts) for side, parts in out.items()}
+
+
+def lowest_points(feet: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per foot, the lowest of its vertices (:func:`foot_vertices`) in each frame, (T, 3) [m]."""
+    return {side: v[np.arange(len(v)), v[..., 2].argmin(-1)] for side, v in feet.items()}
+
+
+def foot_heights(motion: Motion, body, chunk: int = POSE_CHUNK) -> dict[str, np.ndarray]:
+    """Per foot (``"l"``, ``"r"``): the lowest vertex of its ankle and foot segments, (T, 3) [m]."""
+    return lowest_points(foot_vertices(motion, body, chunk))
 
 
 def _ramp(value: np.ndarray, full: float) -> np.ndarray:
@@ -79,21 +90,21 @@ def plant_weights(lowest: dict[str, np.ndarray], fps: float) -> tuple[dict[str, 
     return weights, floor
 
 
-def leg_ik(rest_joints: np.ndarray, motion: Motion, lift: dict[str, np.ndarray]) -> Motion:
-    """The motion with each ankle moved vertically by ``lift[side]`` (T,) [m] (two-bone IK on
-    the hip, knee and ankle rotations; feet keep their world orientation; see module doc)."""
+def leg_ik(rest_joints: np.ndarray, motion: Motion, shift: dict[str, np.ndarray]) -> Motion:
+    """The motion with each ankle moved by ``shift[side]`` (T, 3) [m] (two-bone IK on the hip,
+    knee and ankle rotations; feet keep their world orientation; see module doc)."""
     rot = motion.rotations.copy()
     glob = global_rotations(rot)
     joints = forward_kinematics(rest_joints, motion.root_translation, rot)
-    for side, dz in lift.items():
+    for side, offset in shift.items():
         hip, knee, ankle, _ = LEGS[side]
-        moving = np.abs(dz) > 0.0
+        moving = np.abs(offset).max(-1) > 0.0
         if not moving.any():
             continue
         l1 = np.linalg.norm(rest_joints[knee] - rest_joints[hip])
         l2 = np.linalg.norm(rest_joints[ankle] - rest_joints[knee])
         h, k, a = joints[:, hip], joints[:, knee], joints[:, ankle]
-        target = a + np.asarray(dz)[:, None] * np.array([0.0, 0.0, 1.0])
+        target = a + offset
         thigh, shin = k - h, a - k
         # Knee hinge: normal of the leg's plane, or the thigh's lateral axis on a straight leg.
         normal = np.cross(thigh, shin)
@@ -126,10 +137,43 @@ def plant_feet(motion: Motion, body) -> Motion:
     are unchanged; the root moves by one constant height.
     """
     rest = _to_numpy(body.rest_joints).astype(np.float64)
-    weights, floor = plant_weights(foot_heights(motion, body), motion.fps)
+    feet = foot_vertices(motion, body)
+    weights, floor = plant_weights(lowest_points(feet), motion.fps)
+    anchors = {side: plant_anchors(v, weights[side]) for side, v in feet.items()}
     out = motion.replace(root_translation=motion.root_translation - np.array([0.0, 0.0, floor]))
     for _ in range(IK_PASSES):
-        lowest = foot_heights(out, body)
-        lift = {side: np.where(p[:, 2] < 0.0, -p[:, 2], -weights[side] * p[:, 2]) for side, p in lowest.items()}
-        out = leg_ik(rest, out, lift)
+        feet = foot_vertices(out, body)
+        shift = {}
+        for side, p in lowest_points(feet).items():
+            vertex, target = anchors[side]
+            held = feet[side][np.arange(len(vertex)), np.maximum(vertex, 0), :2]
+            xy = np.where((vertex >= 0)[:, None], target - held, 0.0)
+            z = np.where(p[:, 2] < 0.0, -p[:, 2], -weights[side] * p[:, 2])
+            shift[side] = np.concatenate([xy, z[:, None]], axis=-1)
+        out = leg_ik(rest, out, shift)
     return out
+
+
+def plant_anchors(vertices: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal foot lock of one foot: per frame, the vertex it holds (-1: none) and where
+    that vertex should be, (T,) and (T, 2).
+
+    Each stretch of frames with a planted weight > 0 holds one vertex, the lowest one in its most
+    planted frame; its anchor is the weighted mean of that vertex's positions over the stretch,
+    and in each frame it is moved the weight's share of the way there (so the lock fades in and
+    out with the weight). ``vertices``: (T, V_f, 3) of :func:`foot_vertices`.
+    """
+    t = len(weight)
+    vertex = np.full(t, -1)
+    target = np.zeros((t, 2))
+    planted = np.concatenate(([0], (weight > 0.0).astype(int), [0]))
+    starts, stops = np.flatnonzero(np.diff(planted) == 1), np.flatnonzero(np.diff(planted) == -1)
+    for start, stop in zip(starts, stops):
+        span = np.arange(start, stop)
+        best = span[weight[span].argmax()]
+        v = int(vertices[best, :, 2].argmin())
+        xy = vertices[span, v, :2]
+        anchor = (weight[span, None] * xy).sum(0) / weight[span].sum()
+        vertex[span] = v
+        target[span] = xy + weight[span, None] * (anchor - xy)
+    return vertex, target

@@ -11,19 +11,19 @@ from humos_sim.data.preprocess import resample
 from humos_sim.skeleton import JOINT_INDEX as J
 
 
-def test_leg_ik_moves_each_ankle_by_its_lift_and_keeps_the_foot_orientation():
+def test_leg_ik_moves_each_ankle_by_its_shift_and_keeps_the_foot_orientation():
     rest = dm.rest_skeleton()
     motion = load_motion("deepmimic:walk")
     t = motion.num_frames
     rng = np.random.default_rng(0)
-    lift = {"l": rng.uniform(-0.04, 0.04, t), "r": np.zeros(t)}
-    lift["r"][::3] = 0.03
+    lift = {"l": rng.uniform(-0.04, 0.04, (t, 3)), "r": np.zeros((t, 3))}
+    lift["r"][::3, 2] = 0.03
     out = leg_ik(rest, motion, lift)
     before = forward_kinematics(rest, motion.root_translation, motion.rotations)
     after = forward_kinematics(rest, out.root_translation, out.rotations)
     for side, dz in lift.items():
         hip, knee, ankle, _ = LEGS[side]
-        expected = before[:, ankle] + dz[:, None] * [0.0, 0.0, 1.0]
+        expected = before[:, ankle] + dz
         reach = np.linalg.norm(rest[knee] - rest[hip]) + np.linalg.norm(rest[ankle] - rest[knee])
         reachable = np.linalg.norm(expected - before[:, hip], axis=-1) < reach - 1e-3
         assert reachable.sum() > t // 2
@@ -41,7 +41,7 @@ def test_leg_ik_out_of_reach_straightens_the_leg_without_bending_it_backwards():
     rest = dm.rest_skeleton()
     motion = load_motion("deepmimic:walk")
     t = motion.num_frames
-    out = leg_ik(rest, motion, {"l": np.full(t, -0.5), "r": np.zeros(t)})
+    out = leg_ik(rest, motion, {"l": np.tile([0.0, 0.0, -0.5], (t, 1)), "r": np.zeros((t, 3))})
     joints = forward_kinematics(rest, out.root_translation, out.rotations)
     hip, knee, ankle, _ = LEGS["l"]
     thigh, shin = joints[:, knee] - joints[:, hip], joints[:, ankle] - joints[:, knee]
