@@ -20,7 +20,7 @@ Usage::
     python benchmarks/plausibility.py --out runs/plausibility --sim-clips all --jobs 16     # everything
     python benchmarks/plausibility.py --out runs/plausibility --docs docs      # tables + PNGs for docs/
 
-Figures are appended per item to ``figures.jsonl`` under ``--out`` (resumable: a re-run
+Figures are appended per item to ``items.jsonl`` under ``--out`` (resumable: a re-run
 computes only the missing items). ``--write-calibration PATH`` writes the calibration of all clean
 items (the one ``humos-sim check`` ships: ``eval/calibration.json``).
 """
@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from eval.corruptions import CORRUPTIONS, severities
+from eval.runner import read_items
 from eval.verdict import (
     CALIBRATION_CLIPS,
     CALIBRATION_IDENTITIES,
@@ -79,19 +80,12 @@ def _item_rows(task) -> list[dict]:
 
 
 def compute(out: Path, clips, identities, sim_clips: set[str], jobs: int = 1) -> list[dict]:
-    """All rows (clean and corrupted), computing the ones not yet in ``figures.jsonl`` (``jobs``
+    """All rows (clean and corrupted), computing the ones not yet in ``items.jsonl`` (``jobs``
     processes, one (clip, identity) at a time each)."""
     import multiprocessing  # noqa: PLC0415
 
-    path = out / "figures.jsonl"
-    done = {}
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            done[row["key"]] = row
+    path = out / "items.jsonl"
+    done = read_items(out)
     tasks = []
     for clip in clips:
         sources = ("kinematic", "simulated") if clip in sim_clips else ("kinematic",)
@@ -234,7 +228,7 @@ def _plots(rows, criteria, docs: Path) -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, help="folder for figures.jsonl (resumable)")
+    parser.add_argument("--out", required=True, help="folder for items.jsonl (resumable)")
     parser.add_argument("--clips", default=",".join(CALIBRATION_CLIPS))
     parser.add_argument("--identities", default=",".join(CALIBRATION_IDENTITIES))
     parser.add_argument("--sim-clips", default="", help="clips whose items also get the simulated figures")

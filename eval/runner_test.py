@@ -123,3 +123,25 @@ def test_source_rows_are_the_motion_on_its_own_body(tmp_path, adult_male_body):
     direct = runner.kinematic_metrics(load_body(motion.source_identity), motion)
     assert all(rows["source"][k] == pytest.approx(direct[k]) for k in METRIC_KEYS)
     assert any(rows["source"][k] != pytest.approx(rows["simple"][k]) for k in METRIC_KEYS)
+
+
+def test_planted_methods_are_the_motion_with_its_feet_planted_on_the_body(tmp_path):
+    """``source-p`` / ``simple-p``: the motion through ``plant_feet`` on the source / target body; the
+    raw walk sinks into its fitted body's floor (``source``), the planted one does not."""
+    from humos_sim.body import load_body
+    from humos_sim.constants import LEARNING_FPS
+    from humos_sim.data import load_motion
+    from humos_sim.data.contact import plant_feet
+    from humos_sim.data.preprocess import resample
+
+    config = EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",),
+                        methods=("source", "source-p", "simple-p"), max_seconds=0.8, simulate=False)
+    rows = {r["method"]: r for r in run_evaluation(config, tmp_path, progress=False)}
+    motion = resample(load_motion("deepmimic:walk"), LEARNING_FPS)
+    n = int(0.8 * motion.fps) + 1
+    motion = motion.replace(root_translation=motion.root_translation[:n], rotations=motion.rotations[:n])
+    for method, body in (("source-p", load_body(motion.source_identity)), ("simple-p", load_body("adult-male"))):
+        direct = runner.kinematic_metrics(body, plant_feet(motion, body))
+        assert all(rows[method][k] == pytest.approx(direct[k]) for k in METRIC_KEYS), method
+        assert rows[method]["penetrate_cm"] == 0.0
+    assert rows["source"]["penetrate_cm"] > 1.0

@@ -67,11 +67,11 @@ from humos_sim.skeleton import FOOT_JOINTS
 
 CALIBRATION_FILE = "calibration.json"
 CALIBRATION_VERSION = 1
-# Ours: a threshold at the 99th percentile of the clean figures plus a 25 % margin. Without the
-# margin, a clip livelier than all the others (the spin kick's joints move 2.96 deg per frame off
-# their path, the next clip's 2.54) reads implausible when it is left out of the calibration:
-# leave-one-clip-out the verdict flags 15.7 % of the clean items with a 10 % margin, 2.9 % with
-# 25 %, with the same detection rates but for speed:2 (docs/plausibility.md).
+# Ours: a threshold at the 99th percentile of the clean figures plus a 25 % margin. With less, a
+# clip livelier than all the others (the spin kick's joints move 2.94 deg per frame off their
+# path, the next clip's 2.54) reads implausible when it is left out of the calibration:
+# leave-one-clip-out the verdict flags 8.6 % of the clean items with a 10 % margin, 1.4 % with
+# 25 % or 50 %, with the same detection rates but for speed (docs/plausibility.md).
 CALIBRATION_QUANTILE = 0.99
 CALIBRATION_MARGIN = 0.25
 GROUND_GAP_PERCENTILE = 10.0  # ours: the body's lowest 10 % of frames (flights are rarer in the clips)
@@ -122,8 +122,11 @@ CRITERIA: tuple[Criterion, ...] = (
     Criterion("foot_slide_cm_s", "kinematic", "max", "cm/s", "feet in contact slide at",
               "friction: a loaded foot does not slide", floor=1.0),
     # floor 0.3: a friction coefficient every floor offers (shoe on concrete ~0.6-0.8, ours).
+    # Reported, not judged: the second differences of clean 20 fps mocap already ask for mu up to
+    # 1.8 (dance_a); leave-one-clip-out, judging it adds 7 points of detection at speed:1.5 for 5.7
+    # points of false positives (docs/plausibility.md).
     Criterion("friction_p90", "kinematic", "max", "", "the CoM's acceleration needs a friction coefficient of",
-              "friction: the floor pushes sideways at most mu times its normal force", floor=0.3),
+              "friction: the floor pushes sideways at most mu times its normal force", floor=0.3, judged=False),
     Criterion("zmp_outside_pct", "kinematic", "max", "% of supported frames", "ZMP outside the base of support on",
               "balance: the ground reaction acts only under the feet", judged=False),
     Criterion("zmp_distance_cm", "kinematic", "max", "cm", "ZMP lies outside the base of support by (median)",
@@ -293,7 +296,8 @@ class Check:
         scale = 100.0 if c.figure == "sim_fall_fraction" else 1.0
         unit = "%" if c.figure == "sim_fall_fraction" else (f" {c.unit}" if c.unit else "")
         word = "limit" if c.direction == "max" else "at least"
-        return f"{c.what} {self.value * scale:.1f}{unit}, {word} {self.threshold * scale:.1f}"
+        value = round(self.value * scale, 1) + 0.0  # + 0.0: no "-0.0"
+        return f"{c.what} {value:.1f}{unit}, {word} {self.threshold * scale:.1f}"
 
     def to_dict(self) -> dict:
         return {"criterion": self.criterion.figure, "source": self.criterion.source,
