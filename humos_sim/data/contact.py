@@ -10,7 +10,7 @@ hangs above or sinks below z = 0 by a few centimetres, and by a different amount
    below ``PLANT_SPEED``) and low (within ``PLANT_HEIGHT`` of the clip's floor level, the
    ``FLOOR_PERCENTILE``-th percentile of the slow feet's heights). The weight ramps linearly
    to 0 over the same width again, so the correction fades in and out smoothly. A foot below
-   the floor always counts as planted: no foot may be inside the floor.
+   the floor is always lifted onto it, planted or not.
 2. **Ground per clip.** The whole motion is shifted vertically by the floor level, so the
    planted feet stand on z = 0 on average.
 3. **Leg IK.** Each planted foot is moved vertically by its weight times its remaining height,
@@ -35,8 +35,9 @@ from humos_sim.data.rotations import axis_angle_to_matrix, shortest_rotation
 from humos_sim.errors import InputError
 from humos_sim.skeleton import JOINT_INDEX, PARENTS
 
-# Ours: a standing foot moves < 0.3 m/s (mocap jitter and the roll over heel and toes stay
-# below; a swinging foot moves 2-5 m/s in a walk), and the ramp to "moving" is as wide again.
+# Ours: the lowest vertex of a standing foot moves < 0.5 m/s (mocap jitter, and the lowest vertex
+# passing between heel and toes as the foot rolls; a swinging foot moves 2-5 m/s in a walk), and
+# the ramp to "moving" is as wide again. With 0.3 the kick kept 4 floating frames (Float 1.4 cm).
 PLANT_SPEED = 0.5  # m/s
 # Ours: a planted foot lies within 3 cm of the floor (the spread of the DeepMimic clips' stance
 # feet on the fitted body, docs/plausibility.md), fading out by 6 cm; the HUMOS base of support
@@ -80,7 +81,7 @@ def _ramp(value: np.ndarray, full: float) -> np.ndarray:
 
 
 def plant_weights(lowest: dict[str, np.ndarray], fps: float) -> tuple[dict[str, np.ndarray], float]:
-    """(planted weight in [0, 1] per foot (T,), floor level [m]) from :func:`foot_heights`."""
+    """(planted weight in [0, 1] per foot (T,), floor level [m]) from the lowest foot points (T, 3)."""
     speed = {side: np.linalg.norm(np.gradient(p, axis=0), axis=-1) * fps for side, p in lowest.items()}
     slow = np.concatenate([p[speed[side] < PLANT_SPEED, 2] for side, p in lowest.items()])
     heights = slow if slow.size else np.concatenate([p[:, 2] for p in lowest.values()])
@@ -130,7 +131,7 @@ def leg_ik(rest_joints: np.ndarray, motion: Motion, shift: dict[str, np.ndarray]
 
 
 def plant_feet(motion: Motion, body) -> Motion:
-    """The motion grounded per clip on ``body`` with its planted feet on z = 0 (module doc).
+    """The motion grounded per clip on ``body``, its planted feet on z = 0 and held in place (module doc).
 
     ``body``: a ``humos_sim.body.Body`` or a ``preprocess.SkeletonBody`` (anything
     ``preprocess.ground`` takes). The root's x, y and rotation and all joints above the hips

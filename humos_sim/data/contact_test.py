@@ -5,7 +5,7 @@ import pytest
 
 from humos_sim.data import deepmimic as dm
 from humos_sim.data import load_motion
-from humos_sim.data.contact import LEGS, foot_heights, leg_ik, plant_feet, plant_weights
+from humos_sim.data.contact import LEGS, foot_heights, foot_vertices, leg_ik, plant_anchors, plant_feet, plant_weights
 from humos_sim.data.motion import forward_kinematics, global_rotations
 from humos_sim.data.preprocess import resample
 from humos_sim.skeleton import JOINT_INDEX as J
@@ -61,9 +61,9 @@ def fitted_body():
 
 @pytest.mark.parametrize("clip", ["walk", "punch"])
 def test_planted_clip_stands_on_the_floor_of_its_fitted_body(fitted_body, clip):
-    """The raw clip sinks 2-7 cm into the floor of its fitted body; planted, no vertex is below
-    the metrics' 5 mm tolerance, planted feet stand on z = 0, and only the legs and the root's
-    height changed (by one constant)."""
+    """The raw clip sinks 2-7 cm into the floor of its fitted body; planted, no foot is below the
+    floor by more than 1 mm, planted feet stand on z = 0 and still, and only the legs and the
+    root's height changed (by one constant)."""
     motion = resample(load_motion(f"deepmimic:{clip}"), 20)
     raw = foot_heights(motion, fitted_body)
     assert min(p[:, 2].min() for p in raw.values()) < -0.02
@@ -71,9 +71,16 @@ def test_planted_clip_stands_on_the_floor_of_its_fitted_body(fitted_body, clip):
     lowest = foot_heights(out, fitted_body)
     assert min(p[:, 2].min() for p in lowest.values()) > -0.001
     weights, _ = plant_weights(raw, motion.fps)
+    feet_before, feet_after = foot_vertices(motion, fitted_body), foot_vertices(out, fitted_body)
     for side, p in lowest.items():
         planted = weights[side] == 1.0
         assert planted.sum() > 5 and np.abs(p[planted, 2]).max() < 0.002, side
+        # held in place: in fully planted frames the held sole vertex stands at its anchor
+        vertex, target = plant_anchors(feet_before[side], weights[side])
+        held = feet_after[side][np.arange(len(vertex)), np.maximum(vertex, 0), :2]
+        assert np.abs(held - target)[planted].max() < 0.002, side
+        still = planted[1:] & planted[:-1] & (vertex[1:] == vertex[:-1])
+        assert np.linalg.norm(np.diff(held, axis=0), axis=-1)[still].max() < 0.004, side
     shift = out.root_translation - motion.root_translation
     assert np.allclose(shift[:, :2], 0.0) and np.ptp(shift[:, 2]) < 1e-12
     legs = sorted({j for leg in LEGS.values() for j in leg[:3]})
