@@ -176,7 +176,7 @@ def kinematic_figures(motion, body) -> dict[str, float]:
     friction = np.where(load > GRAVITY / FRICTION_CAP,
                         np.linalg.norm(accel[:, :2], axis=-1) / np.maximum(load, 1e-12), FRICTION_CAP)
     friction = np.minimum(friction, FRICTION_CAP)[evidence.has_bos]
-    judged = evidence.has_bos & evidence.zmp_valid
+    zmp_frames = evidence.has_bos & evidence.zmp_valid
     root = motion.root_translation
     rot = motion.rotations
     mid = matrix_slerp(rot[:-2], rot[2:], 0.5)
@@ -185,8 +185,8 @@ def kinematic_figures(motion, body) -> dict[str, float]:
         "ground_gap_cm": 100.0 * _percentile(evidence.lowest, GROUND_GAP_PERCENTILE),
         "foot_slide_cm_s": 100.0 * _median(slowest),
         "friction_p90": _percentile(friction, FRICTION_PERCENTILE),
-        "zmp_outside_pct": 100.0 * float((~evidence.stable[judged]).mean()) if judged.any() else float("nan"),
-        "zmp_distance_cm": 100.0 * _median(evidence.bos_distance[judged]),
+        "zmp_outside_pct": 100.0 * float((~evidence.stable[zmp_frames]).mean()) if zmp_frames.any() else float("nan"),
+        "zmp_distance_cm": 100.0 * _median(evidence.bos_distance[zmp_frames]),
         "root_jump_cm": 100.0 * float(np.linalg.norm(root[1:-1] - (root[:-2] + root[2:]) / 2.0, axis=-1).max()),
         "joint_jitter_deg": math.degrees(float(np.median(geodesic_angle(mid, rot[1:-1]).mean(-1)))),
     }

@@ -50,6 +50,14 @@ def test_judge_reads_each_figure_against_its_threshold():
     json.dumps(d)
 
 
+def test_reported_criteria_are_shown_but_do_not_decide():
+    verdict = judge({"zmp_outside_pct": 200.0, "penetrate_cm": 0.0}, {"zmp_outside_pct": 125.0, "penetrate_cm": 0.5})
+    zmp = next(c for c in verdict.checks if c.criterion.figure == "zmp_outside_pct")
+    assert zmp.passed is False and not zmp.criterion.judged
+    assert verdict.plausible and verdict.failures == ()
+    assert verdict.to_dict()["criteria"][1]["judged"] is False
+
+
 def test_calibration_round_trip_and_bad_files(tmp_path):
     rows = [{"penetrate_cm": 0.0, "ground_gap_cm": 0.1 * i, "root_jump_cm": float("nan")} for i in range(20)]
     cal = calibrate(rows, "synthetic")

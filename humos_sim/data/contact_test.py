@@ -5,7 +5,15 @@ import pytest
 
 from humos_sim.data import deepmimic as dm
 from humos_sim.data import load_motion
-from humos_sim.data.contact import LEGS, foot_heights, foot_vertices, leg_ik, plant_anchors, plant_feet, plant_weights
+from humos_sim.data.contact import (
+    LEGS,
+    foot_heights,
+    foot_vertices,
+    leg_ik,
+    plant_anchors,
+    plant_feet,
+    plant_weights,
+)
 from humos_sim.data.motion import forward_kinematics, global_rotations
 from humos_sim.data.preprocess import resample
 from humos_sim.skeleton import JOINT_INDEX as J
