@@ -227,7 +227,7 @@ def _plots(rows, criteria, docs: Path) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--out", required=True, help="folder for items.jsonl (resumable)")
     parser.add_argument("--clips", default=",".join(CALIBRATION_CLIPS))
     parser.add_argument("--identities", default=",".join(CALIBRATION_IDENTITIES))

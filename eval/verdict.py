@@ -359,6 +359,8 @@ def clean_motions(clips: Sequence[str] = CALIBRATION_CLIPS, identities: Sequence
         motion = resample(load_motion(f"deepmimic:{clip}"), LEARNING_FPS)
         for spec in identities:
             identity = motion.source_identity if spec == "source" else Identity.parse(spec)
+            if identity is None:
+                raise InputError(f"clip {clip!r} carries no source identity to plant it on")
             if spec not in bodies:
                 bodies[spec] = load_body(identity)
             yield clip, spec, plant_feet(motion, bodies[spec]), bodies[spec]
