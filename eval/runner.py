@@ -32,12 +32,14 @@ from humos_sim import options
 from humos_sim.body import Body, Identity, load_body
 from humos_sim.constants import LEARNING_FPS
 from humos_sim.data import Motion, load_motion
+from humos_sim.data.contact import plant_feet
 from humos_sim.data.preprocess import ground, resample
 from humos_sim.errors import InputError
 from humos_sim.model.inference import default_model_file, load_model, retarget
 from tracking import TrackConfig, TrackResult
 
-BASELINES = ("simple", "simple-g", "source")
+BASELINES = ("simple", "simple-g", "source", "simple-p", "source-p")
+SOURCE_METHODS = ("source", "source-p")  # evaluated on the source body, whatever the target
 NOT_IN_RESULTS = ("nthread",)  # TrackConfig fields that do not change a result (threads only split the work)
 
 
@@ -50,7 +52,8 @@ class EvalConfig:
     identities: tuple[str, ...]
     """Target identity specs (presets, key=value, JSON files)."""
     methods: tuple[str, ...] = ("simple", "simple-g")
-    """``simple``, ``simple-g``, ``source``, ``humos`` (shipped checkpoint) or ``humos:PATH``."""
+    """``simple``, ``simple-g``, ``source``, ``simple-p``, ``source-p``, ``humos`` (shipped checkpoint)
+    or ``humos:PATH``."""
     source_identity: str = "adult-male"
     """Identity of motions that carry none (DeepMimic clips carry their fitted body)."""
     max_seconds: float | None = None
@@ -71,8 +74,8 @@ class EvalConfig:
                 raise options.bad_value(options.path(prefix, name), "at least one spec", getattr(self, name))
         for m in self.methods:
             if m not in BASELINES and m != "humos" and not m.startswith("humos:"):
-                raise options.bad_value(options.path(prefix, "methods"), "simple, simple-g, source, humos or "
-                                        "humos:CKPT for each method", m)
+                raise options.bad_value(options.path(prefix, "methods"), "simple, simple-g, source, simple-p, "
+                                        "source-p, humos or humos:CKPT for each method", m)
         k, n = self.shard
         if not (n >= 1 and 0 <= k < n):
             raise options.bad_value(options.path(prefix, "shard"), "K/N with 0 <= K < N", f"{k}/{n}")
@@ -155,10 +158,12 @@ class _Retargeter:
         return self._models[path]
 
     def __call__(self, method: str, motion: Motion, source: Identity, target_body: Body) -> Motion:
-        if method == "simple":
+        if method in ("simple", "source"):
             return motion
         if method == "simple-g":
             return ground(motion, target_body)
+        if method in ("simple-p", "source-p"):
+            return plant_feet(motion, target_body)
 
         model, config, _ = self.load(method)
         return retarget(model, config, motion, target_body.identity, source)
@@ -237,11 +242,12 @@ def run_evaluation(config: EvalConfig, out: str | Path, progress: bool = True) -
             identity = Identity.parse(identity_spec)
             row["identity"] = identity.label
             motion = motions[motion_spec]
-            if method == "source":  # one evaluation per motion, whatever the target
-                if motion_spec not in source_rows:
+            if method in SOURCE_METHODS:  # one evaluation per motion, whatever the target
+                if (motion_spec, method) not in source_rows:
                     body = load_body(motion.source_identity or source)
-                    source_rows[motion_spec] = evaluate_item(body, motion, config)
-                row.update(source_rows[motion_spec])
+                    source_rows[motion_spec, method] = evaluate_item(
+                        body, retargeter(method, motion, motion.source_identity or source, body), config)
+                row.update(source_rows[motion_spec, method])
             else:
                 body = load_body(identity)
                 retargeted = retargeter(method, motion, motion.source_identity or source, body)

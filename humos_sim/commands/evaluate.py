@@ -20,8 +20,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--identities", required=True, help="comma-separated identity presets/specs "
                         "(use ';' to separate key=value identities)")
     parser.add_argument("--methods", default=",".join(field_default(EvalConfig, "methods")),
-                        help="simple,simple-g,source,humos[:CKPT] (source: the motion on its own source body; "
-                        "default: %(default)s)")
+                        help="simple,simple-g,source,simple-p,source-p,humos[:CKPT] (source: the motion on its "
+                        "own source body; -p: feet planted on that body; default: %(default)s)")
     parser.add_argument("--out", required=True, help="output folder (resumable)")
     add_flags(parser, EvalConfig, FLAGS, metavars={"track.assist_vertical_timeconst": "S", "max_seconds": "S"})
     parser.add_argument("--shard", default="0/1", help="K/N: evaluate every N-th item starting at K")
