@@ -16,6 +16,13 @@ from __future__ import annotations
 from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
 from humos_sim.commands.track import _stem
 from humos_sim.io import atomic_write_bytes
+from humos_sim.options import add_flags, add_set_argument, from_args
+from tracking.backend import BACKEND_CHOICES
+from tracking.projection import ProjectionConfig
+
+FLAGS = {"samples": "--samples", "iterations": "--iterations", "horizon_s": "--horizon", "knot_s": "--knot",
+         "seed": "--seed"}
+"""ProjectionConfig field -> its flag; ``--set`` reaches the others."""
 
 
 def add_arguments(parser) -> None:
@@ -24,22 +31,17 @@ def add_arguments(parser) -> None:
     parser.set_defaults(identity=None)
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--json", action="store_true", help="print the batch summary as JSON")
-    parser.add_argument("--backend", choices=("auto", "mujoco", "warp"), default="auto",
+    parser.add_argument("--backend", choices=BACKEND_CHOICES, default="auto",
                         help="simulation backend (auto: warp when a CUDA device exists, else mujoco); the "
                              "plan is for this backend (float32 MJWarp and float64 MuJoCo plans differ)")
-    parser.add_argument("--samples", type=int, default=None, help="rollouts per search round (default 64)")
-    parser.add_argument("--iterations", type=int, default=None, help="search rounds per planning step (default 3)")
-    parser.add_argument("--horizon", type=float, default=None, metavar="S",
-                        help="look-ahead (s) of a planning step, a multiple of --knot (default 0.4)")
-    parser.add_argument("--knot", type=float, default=None, metavar="S", help="control knot spacing (s; default 0.1)")
-    parser.add_argument("--seed", type=int, default=None, help="seed of the sampling noise (default 0)")
+    add_flags(parser, ProjectionConfig, FLAGS, metavars={"horizon_s": "S", "knot_s": "S"})
+    add_set_argument(parser, ProjectionConfig, covered=FLAGS)
     parser.add_argument("--no-feedforward", action="store_true",
                         help="search around the PD targets alone (default: plus the inverse-dynamics feed-forward)")
     parser.add_argument("--threads", type=int, default=None, help="rollout threads (default: all cores)")
 
 
 def run(args) -> int:
-    import dataclasses  # noqa: PLC0415
     import json  # noqa: PLC0415
     from pathlib import Path  # noqa: PLC0415
 
@@ -49,7 +51,7 @@ def run(args) -> int:
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.errors import InputError  # noqa: PLC0415
     from tracking.controller import TrackConfig  # noqa: PLC0415
-    from tracking.projection import ProjectionConfig, Projector  # noqa: PLC0415
+    from tracking.projection import Projector  # noqa: PLC0415
 
     motions = [load_motion(m) for m in args.motions]
     if args.identity is not None:
@@ -60,9 +62,7 @@ def run(args) -> int:
             raise InputError(f"option '--identity': motion {missing[0]!r} has no source identity; give "
                              "--identity (a preset, key=value phenotypes or a JSON file)")
         identities = [m.source_identity for m in motions]
-    chosen = {"samples": args.samples, "iterations": args.iterations, "horizon_s": args.horizon,
-              "knot_s": args.knot, "seed": args.seed}
-    config = dataclasses.replace(ProjectionConfig(), **{k: v for k, v in chosen.items() if v is not None})
+    config = from_args(ProjectionConfig(), args, FLAGS)
     track = TrackConfig(feedforward=not args.no_feedforward, nthread=args.threads)
     projector = Projector(config, track, backend=args.backend)
     bars = [tqdm(total=round(m.duration, 2), desc=f"projecting {m.name or spec}", unit="s", position=k,

@@ -33,6 +33,6 @@ def test_project_json_and_files(tmp_path, capsys):
 
 def test_project_bad_options(tmp_path, capsys):
     code = cli.main(["project", "deepmimic:walk", "--out", str(tmp_path), "--samples", "0", "--backend", "mujoco"])
-    assert code == 2 and "'samples'" in capsys.readouterr().err
+    assert code == 2 and "--samples (samples)" in capsys.readouterr().err
     code = cli.main(["project", "deepmimic:walk", "--out", str(tmp_path), "--horizon", "0.25", "--backend", "mujoco"])
-    assert code == 2 and "'horizon_s'" in capsys.readouterr().err
+    assert code == 2 and "--horizon (horizon_s)" in capsys.readouterr().err
