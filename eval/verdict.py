@@ -122,7 +122,7 @@ CRITERIA: tuple[Criterion, ...] = (
     # floor 0.5 cm: the Penetrate metric counts only frames deeper than CONTACT_TOL = 5 mm.
     Criterion("penetrate_cm", "kinematic", "max", "cm", "feet sink into the floor by",
               "non-penetration: the floor pushes the body out", floor=0.5),
-    # floor 0.5 cm: CONTACT_TOL, the metrics' contact tolerance (DESIGN.md).
+    # floor 0.5 cm: CONTACT_TOL, the metrics' contact tolerance (docs/design.md).
     Criterion("ground_gap_cm", "kinematic", "max", "cm", "feet float above the floor by",
               "support: a body that never touches the floor falls", floor=0.5),
     # floor 1 cm/s: 10 x the Skate metric's numerical zero (SKATE_SPEED_TOL, 1 mm/s).

@@ -41,7 +41,7 @@ from humos_sim.skeleton import JOINT_INDEX, PARENTS
 PLANT_SPEED = 0.5  # m/s
 # Ours: a planted foot lies within 3 cm of the floor (the spread of the DeepMimic clips' stance
 # feet on the fitted body, docs/plausibility.md), fading out by 6 cm; the HUMOS base of support
-# takes vertices below 5 cm (BOS_HEIGHT, DESIGN.md), in the middle of the ramp.
+# takes vertices below 5 cm (BOS_HEIGHT, docs/design.md), in the middle of the ramp.
 PLANT_HEIGHT = 0.03  # m
 # Ours: the floor is where the slow feet stand, robust to the few frames that sink deepest.
 FLOOR_PERCENTILE = 20.0
