@@ -39,7 +39,8 @@ def _item(args: tuple) -> dict:
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.data.preprocess import ground  # noqa: PLC0415
     from tracking.controller import TrackConfig  # noqa: PLC0415
-    from tracking.projection import ProjectionConfig, Projector  # noqa: PLC0415
+    from tracking.projection import Projector  # noqa: PLC0415
+    from tracking.projection_config import ProjectionConfig  # noqa: PLC0415
     from tracking.tracker import Tracker  # noqa: PLC0415
 
     motion = load_motion(f"deepmimic:{clip}")

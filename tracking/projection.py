@@ -38,106 +38,18 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from humos_sim import options
 from humos_sim.data import load_motion
 from humos_sim.data.motion import forward_kinematics, global_rotations
 from humos_sim.errors import InputError
-from humos_sim.skeleton import JOINT_NAMES, NUM_JOINTS, PARENTS
+from humos_sim.skeleton import NUM_JOINTS, PARENTS
 from mjcf.convert import qpos_to_rotations
-from mjcf.humanoid import BODY_ORDER, JOINT_GROUP
 from tracking.backend import Backend
 from tracking.controller import TrackConfig
 from tracking.mujoco_backend import MujocoBackend
+from tracking.projection_config import Plan, ProjectionConfig, joint_sigma
 from tracking.projection_result import ProjectionResult
 from tracking.tracker import Tracker
 from tracking.types import Job, Prepared
-
-GROUPS = ("legs", "torso", "arms", "wrists")
-"""Joint groups with their own sampling sigma (``mjcf.humanoid.JOINT_GROUP``)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class ProjectionConfig:
-    """How the control search runs (defaults measured on the vendored clips, docs/projection.md)."""
-
-    samples: int = 64
-    """Rollouts per round (N); sample 0 is the current mean."""
-    iterations: int = 3
-    """Rounds per planning step (annealing: sigma shrinks by ``sigma_decay`` each round)."""
-    knot_s: float = 0.1
-    """Control knot spacing (s); offsets are linear between knots (SAMCON's 0.1 s pieces)."""
-    horizon_s: float = 0.4
-    """Look-ahead of one planning step (s), a multiple of ``knot_s``; one knot is committed."""
-    sigma_rad: tuple[float, float, float, float] = (0.15, 0.1, 0.1, 0.05)
-    """First-round standard deviation of the PD-target offsets (rad) per group of ``GROUPS``:
-    legs, torso, arms, wrists (our choice: ~0.1 rad moves a leg's target by ~80 N m at kp=800)."""
-    sigma_decay: float = 0.5
-    """Sigma multiplier per round (annealed MPPI, DIAL-MPC)."""
-    elite_fraction: float = 0.1
-    """Share of the samples the mean is computed from (top-10 % softmax as in SPIDER)."""
-    temperature: float = 3.0
-    """Inverse temperature of the softmax over the elites, in units of their cost spread."""
-    cost_every_steps: int = 10
-    """Physics steps between evaluated states of a sample (20 ms at 2 ms)."""
-    joint_scale_m: float = 0.05
-    com_scale_m: float = 0.05
-    root_scale_m: float = 0.05
-    orientation_scale_rad: float = 0.1
-    hinge_scale_rad: float = 0.1
-    hinge_weight: float = 0.1
-    effort_weight: float = 0.1
-    fall_cost: float = 1.0e3
-    """Cost scales and weights (our choice: errors of ~5 cm / ~6 deg cost 1, a fall dominates)."""
-    rescue_rounds: int = 3
-    """Extra rounds of a planning step in which every sample so far fell inside the horizon
-    (SAMCON-like retries where the plain search fails; our choice)."""
-    rescue_scale: float = 2.0
-    """Sigma multiplier of the first rescue round (then ``sigma_decay`` per round)."""
-    seed: int = 0
-    """Seed of the sampling noise (each clip draws from its own generator of this seed)."""
-
-    def validate(self, prefix: str = "") -> ProjectionConfig:
-        options.check_types(self, prefix)
-        options.positive(self, "samples", "iterations", "cost_every_steps", "knot_s", "horizon_s", "sigma_decay",
-                         "temperature", "joint_scale_m", "com_scale_m", "root_scale_m", "orientation_scale_rad",
-                         "hinge_scale_rad", "rescue_scale", "fall_cost", prefix=prefix)
-        options.non_negative(self, "rescue_rounds", "hinge_weight", "effort_weight", prefix=prefix)
-        options.in_range(self, "elite_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
-        if not all(s >= 0 for s in self.sigma_rad):
-            raise options.bad_value(options.path(prefix, "sigma_rad"), f"{len(GROUPS)} numbers >= 0 "
-                                    f"({', '.join(GROUPS)})", self.sigma_rad)
-        ratio = self.horizon_s / self.knot_s
-        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
-            raise options.bad_value(options.path(prefix, "horizon_s"), f"a multiple (>= 1) of knot_s={self.knot_s:g} s",
-                                    self.horizon_s)
-        return self
-
-    def to_dict(self) -> dict:
-        """The fields as JSON values (``sigma_rad`` a list)."""
-        return {**dataclasses.asdict(self), "sigma_rad": list(self.sigma_rad)}
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Plan:
-    """What the search produced for one clip."""
-
-    control: np.ndarray
-    """(nstep, ncontrol) optimised controls, ``control_spec`` layout."""
-    knot_offsets: np.ndarray
-    """(nknot, 63) PD-target offsets (rad) at the knots (knot k at step min(k K, nstep))."""
-    knot_steps: np.ndarray
-    """(nknot,) physics step of each knot."""
-    committed_state: np.ndarray
-    """(nknot, nstate) mjSTATE_FULLPHYSICS of the committed simulation at each knot."""
-    rollouts: int
-    """Sample rollouts run by the search."""
-    physics_steps: int
-    """Physics steps of the sample rollouts plus the committed steps."""
-    wall_s: float
-    """Wall-clock seconds of the search (a batch's time shared over its clips by physics steps)."""
-    stopped_step: int | None
-    """Step at which the committed simulation fell and the search stopped (controls are the
-    open-loop ones after it), None when it searched to the end."""
 
 
 # ---- data in: kinematics of the cost -------------------------------------------------------------
@@ -168,12 +80,6 @@ class Kinematics:
         seg = joints + np.einsum("njab,jb->nja", global_rotations(rot), self.com_offset)
         com = np.einsum("nja,j->na", seg, self.mass) / self.mass.sum()
         return joints.reshape(lead + (NUM_JOINTS, 3)), com.reshape(lead + (3,))
-
-
-def joint_sigma(config: ProjectionConfig) -> np.ndarray:
-    """(63,) first-round sigma of every hinge, qpos[7:] order."""
-    by_group = dict(zip(GROUPS, config.sigma_rad))
-    return np.array([by_group[JOINT_GROUP[JOINT_NAMES[j]]] for j in BODY_ORDER[1:] for _ in range(3)])
 
 
 def knot_grid(nstep: int, knot_steps: int) -> np.ndarray:

@@ -11,7 +11,8 @@ from humos_sim.data import Motion, load_motion
 from humos_sim.errors import InputError
 from mjcf.convert import rotations_to_qpos
 from tracking.controller import TrackConfig
-from tracking.projection import Kinematics, ProjectionConfig, Projector, interpolate_knots, knot_grid, search
+from tracking.projection import Kinematics, Projector, interpolate_knots, knot_grid, search
+from tracking.projection_config import ProjectionConfig
 from tracking.projection_result import ProjectionResult
 
 # Few samples keep the test short on 2 cores; measured: 16 samples x 2 rounds succeed on the walk

@@ -17,7 +17,8 @@ from humos_sim.data import load_motion
 from humos_sim.data.preprocess import ground, resample
 from humos_sim.model.inference import default_model_file
 from tracking import TrackConfig, Tracker
-from tracking.projection import ProjectionConfig, Projector
+from tracking.projection import Projector
+from tracking.projection_config import ProjectionConfig
 
 DEMO_CLIPS = ("deepmimic:walk", "deepmimic:run", "deepmimic:jump", "deepmimic:kick", "deepmimic:punch",
               "deepmimic:spin", "deepmimic:dance_a", "deepmimic:walker/turn_left0")

@@ -18,7 +18,7 @@ from humos_sim.commands.track import _stem
 from humos_sim.io import atomic_write_bytes
 from humos_sim.options import add_flags, add_set_argument, from_args
 from tracking.backend import BACKEND_CHOICES
-from tracking.projection import ProjectionConfig
+from tracking.projection_config import ProjectionConfig
 
 FLAGS = {"samples": "--samples", "iterations": "--iterations", "horizon_s": "--horizon", "knot_s": "--knot",
          "seed": "--seed"}
