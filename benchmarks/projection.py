@@ -21,10 +21,12 @@ import os
 import statistics
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from humos_sim.io import atomic_write_bytes  # noqa: E402
 
 UPRIGHT = ("walk", "run", "jump", "kick", "punch", "spin", "spinkick", "dance_a", "dance_b",
            "walker/0walk_forward", "walker/turn_left0", "walker/turn_left1", "walker/turn_right0",
@@ -32,36 +34,48 @@ UPRIGHT = ("walk", "run", "jump", "kick", "punch", "spin", "spinkick", "dance_a"
 """The vendored clips a human performs upright (docs/motion.md): the acceptance set."""
 
 
-def _item(args: tuple) -> dict:
-    """Project one (clip, identity, samples, threads, iterations) item and track it open loop."""
-    clip, identity, samples, threads, iterations, feedforward, overrides = args
+def clip_item(clip: str, identity: str) -> tuple:
+    """(motion, identity) of a DeepMimic clip: on its fitted source identity (``"source"``), or
+    Simple-G (``eval.runner``): the source motion grounded on the target body."""
     from humos_sim.body import load_body  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.data.preprocess import ground  # noqa: PLC0415
+
+    motion = load_motion(f"deepmimic:{clip}")
+    if identity == "source":
+        return motion, motion.source_identity
+    return ground(motion, load_body(identity)), identity
+
+
+def table_row(clip: str, identity: str, samples: int, iterations: int, threads: int, result, open_loop,
+        wall: float) -> dict:
+    """One table row: a ``ProjectionResult`` against the open-loop PD ``TrackResult`` of the same item."""
+    m, pd, item = result.track.metrics, open_loop.metrics, result.item_dict()
+    return {"clip": clip, "identity": identity, "samples": samples, "iterations": iterations, "threads": threads,
+            "duration_s": m.duration_s, "success": m.success, "failure_reason": m.failure_reason,
+            "mpjpe_mm": m.mpjpe_mm, "open_loop_success": pd.success, "open_loop_fall_s": pd.time_to_fall_s,
+            "open_loop_mpjpe_mm": pd.mpjpe_mm, "hinge_deviation_deg": item["hinge_deviation_deg_mean"],
+            "root_deviation_mm": item["root_deviation_mm_mean"],
+            "rollouts": result.compute["rollouts"], "physics_steps": result.compute["physics_steps"],
+            "wall_s": wall, "seconds_per_motion_second": wall / m.duration_s}
+
+
+def _item(args: tuple) -> dict:
+    """Project one (clip, identity, samples, threads, iterations) item and track it open loop."""
+    clip, identity, samples, threads, iterations, feedforward, overrides = args
     from tracking.controller import TrackConfig  # noqa: PLC0415
     from tracking.projection import Projector  # noqa: PLC0415
     from tracking.projection_config import ProjectionConfig  # noqa: PLC0415
     from tracking.tracker import Tracker  # noqa: PLC0415
 
-    motion = load_motion(f"deepmimic:{clip}")
-    target = motion.source_identity if identity == "source" else identity
-    if identity != "source":  # Simple-G (eval.runner): the source motion grounded on the target body
-        motion = ground(motion, load_body(target))
+    motion, target = clip_item(clip, identity)
     track = TrackConfig(feedforward=feedforward, nthread=threads)
     open_loop = Tracker(TrackConfig(nthread=threads), backend="mujoco").track([(motion, target)])[0]
     config = dataclasses.replace(ProjectionConfig(samples=samples, iterations=iterations), **overrides)
     projector = Projector(config, track, backend="mujoco")
     start = time.perf_counter()
     result = projector.project([(motion, target)])[0]
-    wall = time.perf_counter() - start
-    m, pd = result.track.metrics, open_loop.metrics
-    return {"clip": clip, "identity": identity, "samples": samples, "iterations": iterations, "threads": threads,
-            "duration_s": m.duration_s, "success": m.success, "failure_reason": m.failure_reason,
-            "mpjpe_mm": m.mpjpe_mm, "open_loop_success": pd.success, "open_loop_fall_s": pd.time_to_fall_s,
-            "open_loop_mpjpe_mm": pd.mpjpe_mm, "hinge_deviation_deg": result.item_dict()["hinge_deviation_deg_mean"],
-            "root_deviation_mm": result.item_dict()["root_deviation_mm_mean"],
-            "rollouts": result.compute["rollouts"], "physics_steps": result.compute["physics_steps"],
-            "wall_s": wall, "seconds_per_motion_second": wall / m.duration_s}
+    return table_row(clip, identity, samples, iterations, threads, result, open_loop, time.perf_counter() - start)
 
 
 def throughput(samples: int, threads: int, steps: int = 200, repeats: int = 3) -> dict:
@@ -129,7 +143,7 @@ def crosscheck_walk(identity: str) -> dict:
     return out
 
 
-def _table(rows: list[dict]) -> str:
+def table(rows: list[dict]) -> str:
     head = ("| clip | identity | s | open-loop PD | MPJPE PD (mm) | projected | MPJPE (mm) | hinge dev (deg) "
             "| root dev (mm) | rollouts | steps | wall s / s |")
     lines = [head, "|" + "|".join([" --- "] * 12) + "|"]
@@ -174,20 +188,24 @@ def main(argv=None) -> int:
              for s in args.samples.split(",")
              for i in args.identities.split(",") for c in args.clips.split(",")]
     start = time.perf_counter()
-    rows = []
+    done: dict[int, dict] = {}
     with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        for row in pool.map(_item, items):  # in order; each printed as it is collected
-            rows.append(row)
+        futures = {pool.submit(_item, item): k for k, item in enumerate(items)}
+        for future in as_completed(futures):  # printed (and written) as each finishes
+            row = done[futures[future]] = future.result()
             print(f"{row['clip']} / {row['identity']} / {row['samples']}: {'ok' if row['success'] else 'FAIL'} "
                   f"MPJPE {row['mpjpe_mm']:.1f} mm, {row['seconds_per_motion_second']:.1f} s/s "
                   f"{row['failure_reason']}", flush=True)
+            if args.json:  # the rows so far: a run cut short keeps what it finished
+                atomic_write_bytes(args.json, json.dumps({"rows": [done[k] for k in sorted(done)]}, indent=2).encode())
+    rows = [done[k] for k in sorted(done)]
     print(f"{len(items)} items in {time.perf_counter() - start:.0f} s wall on {args.workers} worker(s) x "
           f"{threads} thread(s), {os.cpu_count()} cores")
     for samples in args.samples.split(","):
         for identity in args.identities.split(","):
             group = [r for r in rows if r["samples"] == int(samples) and r["identity"] == identity]
             print(f"\n### samples={samples}, identity={identity}\n")
-            print(_table(group))
+            print(table(group))
     report = {"rows": rows}
     if args.throughput:
         report["throughput"] = [throughput(int(s), threads) for s in args.samples.split(",")]
@@ -203,7 +221,7 @@ def main(argv=None) -> int:
                   f"({row['A-C']['frames']} frames), E-C median {row['E-C']['median']:.2f} mm, "
                   f"p90 {row['E-C']['p90']:.1f} mm ({row['E-C']['frames']} frames)")
     if args.json:
-        Path(args.json).write_text(json.dumps(report, indent=2))
+        atomic_write_bytes(args.json, json.dumps(report, indent=2).encode())
     return 0
 
 

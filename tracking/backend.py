@@ -42,9 +42,11 @@ class Backend(Protocol):
         """Rollouts, steps and simulation seconds since the backend was made (cumulative)."""
         ...
 
-    def run(self, jobs: Sequence[Job], progress: Progress | None = None) -> list[Trajectory]:
+    def run(self, jobs: Sequence[Job], progress: Progress | None = None, every: int = 1) -> list[Trajectory]:
         """Open-loop rollouts of ``jobs`` (each from its own initial state): one ``Trajectory``
-        per job, in order (every step's state and sensors)."""
+        per job, in order: the state and sensors of every step, or with ``every`` = k > 1 of
+        the steps ``tracking.types.recorded_steps(nstep, k)`` only (what a caller that reads
+        every k-th state needs; on the device it is what comes back to the host)."""
         ...
 
     def plan_batches(self, items: Sequence[tuple[mujoco.MjModel, int]], control_spec: int) -> list[list[int]]:

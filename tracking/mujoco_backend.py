@@ -16,11 +16,12 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from humos_sim.errors import InputError
 from tracking.controller import TrackConfig
 from tracking.metrics import evaluate
 from tracking.planning import job_size, model_signature, mujoco_state_size, plan_calls
 from tracking.result import TrackResult
-from tracking.types import Cost, Job, Prepared, Progress, Trajectory, jobs_of
+from tracking.types import Cost, Job, Prepared, Progress, Trajectory, jobs_of, recorded_steps
 
 BATCH_THREADS = 2  # items per rollout thread in one batch: enough to balance the threads, few
 # enough to bound the memory of prepared references and trajectories (our choice)
@@ -48,8 +49,12 @@ class MujocoBackend:
             self._pool.close()
             self._pool = None
 
-    def run(self, jobs: Sequence[Job], progress: Progress | None = None) -> list[Trajectory]:
-        """Roll out every job; ``progress(n)`` is called after each call with its job count."""
+    def run(self, jobs: Sequence[Job], progress: Progress | None = None, every: int = 1) -> list[Trajectory]:
+        """Roll out every job (``Backend.run``); ``progress(n)`` is called after each call with
+        its job count. ``mujoco.rollout`` records every step; ``every`` > 1 keeps the rows of
+        ``recorded_steps``."""
+        if every < 1:
+            raise InputError(f"argument 'every': expected a recording stride >= 1, got {every}")
         out: list[Trajectory | None] = [None] * len(jobs)
         pool = self._rollout()
         for call in plan_calls([job_size(j) for j in jobs]):
@@ -63,7 +68,8 @@ class MujocoBackend:
                                              control_spec=members[0].control_spec, nstep=nstep)
             self.cost += Cost(len(members), sum(j.nstep for j in members), time.perf_counter() - t0)
             for i, job, st, sd in zip(call, members, state, sensordata):
-                out[i] = Trajectory(state=st[:job.nstep], sensordata=sd[:job.nstep])
+                rows = recorded_steps(job.nstep, every) if every > 1 else slice(job.nstep)
+                out[i] = Trajectory(state=st[rows], sensordata=sd[rows], every=every)
             if progress is not None:
                 progress(len(call))
         return out  # type: ignore[return-value]  # every index was filled by its call

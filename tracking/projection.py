@@ -49,7 +49,7 @@ from tracking.mujoco_backend import MujocoBackend
 from tracking.projection_config import Plan, ProjectionConfig, joint_sigma
 from tracking.projection_result import ProjectionResult
 from tracking.tracker import Tracker
-from tracking.types import Job, Prepared
+from tracking.types import Job, Prepared, recorded_steps
 
 
 # ---- data in: kinematics of the cost -------------------------------------------------------------
@@ -172,8 +172,9 @@ class _Clip:
         _, first, last = self.window()
         every = config.cost_every_steps
         at = np.arange(first + every, last + 1, every) if last - first >= every else np.array([last])
-        state = np.stack([t.state for t in trajectories])  # (N, T, nstate): after each step
-        qpos = state[:, at - first - 1, 1:1 + model.nq]
+        state = np.stack([t.state for t in trajectories])  # (N, rows, nstate): after each recorded step
+        rows = np.searchsorted(recorded_steps(last - first, trajectories[0].every), at - first - 1)
+        qpos = state[:, rows, 1:1 + model.nq]
         finite = np.isfinite(state).all(axis=(1, 2))
         qpos = np.where(finite[:, None, None], qpos, ref.qpos[at][None])
         joints, com = self.kin(qpos)
@@ -255,11 +256,13 @@ class _Clip:
         return Plan(self.control, self.offsets, self.grid, full, self.rollouts, self.steps, self.wall, self.stopped)
 
 
-def _round(clips: list[_Clip], scale: float, backend, config: ProjectionConfig) -> None:
-    """One round of every clip's planning step: all samples in one ``backend.run`` call."""
+def _round(clips: list[_Clip], scale: float, backend, config: ProjectionConfig, every: int) -> None:
+    """One round of every clip's planning step: all samples in one ``backend.run`` call, which
+    records every ``every``-th step (the states the cost reads: ``every`` = ``cost_every_steps``,
+    or 1 for every step)."""
     cands = [c.candidates(scale, config) for c in clips]
     jobs = [job for c, cand in zip(clips, cands) for job in c.jobs(cand)]
-    trajectories = backend.run(jobs)
+    trajectories = backend.run(jobs, every=every)
     offset = 0
     for c, cand in zip(clips, cands):
         c.update(cand, c.cost(trajectories[offset:offset + len(cand)], cand, config), config)
@@ -276,12 +279,16 @@ def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, trac
     (``_Clip.step_exactly``: the final controls replay bit-exactly); on any other backend (MJWarp)
     they run through ``backend.run`` from the committed state, whose warmstart a ``Job`` does not
     carry, so the replay there (``Tracker.run``, the reported result) is close to, not equal to,
-    the committed pieces."""
+    the committed pieces. There the sample rollouts record only the states the cost reads (every
+    ``cost_every_steps``: what comes back from the device), so their fall check sees the touch
+    sensors at those steps; on the CPU they record every step (the cost and its touch check of
+    every step, as the exact commits)."""
     config = config.validate()
     if track.assist:
         raise InputError("option 'assist': projection runs unassisted (TrackConfig(assist=False)), got assist=True")
     sigma = joint_sigma(config)
     exact = isinstance(backend, MujocoBackend)  # commit on the CPU MjData (bit-exact replay)
+    every = 1 if exact else config.cost_every_steps
     clips = [_Clip(p, config, track, sigma) for p in prepared]
     while True:
         active = [c for c in clips if not c.done]
@@ -289,12 +296,12 @@ def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, trac
             break
         start = time.perf_counter()
         for round_ in range(config.iterations):
-            _round(active, config.sigma_decay ** round_, backend, config)
+            _round(active, config.sigma_decay ** round_, backend, config, every)
         for round_ in range(config.rescue_rounds):  # wider rounds where every sample fell
             falling = [c for c in active if c.falling]
             if not falling:
                 break
-            _round(falling, config.rescue_scale * config.sigma_decay ** round_, backend, config)
+            _round(falling, config.rescue_scale * config.sigma_decay ** round_, backend, config, every)
         steps = [c.window()[2] - c.window()[1] for c in active]
         pieces = [c.piece() for c in active]
         if exact:
@@ -336,14 +343,14 @@ class Projector:
         runnable = [p for p in prepared if p.job is not None]
         plans = dict(zip(map(id, runnable), search(runnable, self.tracker.backend, self.config,
                                                      self.track_config, progress)))
-        out = []
-        for motion, p in zip(motions, prepared):
+        finals = []
+        for p in prepared:
             plan = plans.get(id(p))
-            final = p if plan is None or p.job is None else dataclasses.replace(
-                p, job=dataclasses.replace(p.job, control=plan.control))
-            result = self.tracker.run([final])[0]
-            out.append(ProjectionResult.of(result, p, motion, plan, self.config))
-        return out
+            finals.append(p if plan is None or p.job is None else dataclasses.replace(
+                p, job=dataclasses.replace(p.job, control=plan.control)))
+        results = self.tracker.run(finals)  # one backend call: one device batch on MJWarp
+        return [ProjectionResult.of(result, p, motion, plans.get(id(p)), self.config)
+                for result, p, motion in zip(results, prepared, motions)]
 
     def replay(self, motion, identity, control: np.ndarray):
         """The ``TrackResult`` of ``control`` (nstep, ncontrol) played open loop on ``motion`` with

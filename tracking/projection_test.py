@@ -141,3 +141,26 @@ def test_bad_inputs(projector, walk):
             [(walk, walk.source_identity)])
     with pytest.raises(InputError, match="controls"):
         projector.replay(walk, walk.source_identity, np.zeros((10, 63)))
+
+
+def test_projection_on_mjwarp_replays_on_mjwarp(walk):
+    """The search on MuJoCo Warp (warp's CPU device here; the same kernels as on a GPU): sample
+    rollouts record only the states the cost reads, the projected walk stays up, and its saved
+    controls replay through track's path on the same backend to the same result."""
+    warp_backend = pytest.importorskip("tracking.warp")
+    backend = warp_backend.WarpBackend(warp_backend.WarpOptions(device="cpu"))
+    config = dataclasses.replace(SMALL, samples=8, iterations=1)  # warp's CPU device steps slowly
+    projector = Projector(config, TrackConfig(feedforward=True), backend=backend)
+    first = int(0.9 * walk.fps) + 1  # 0.9 s of the walk: a stride on each foot
+    short = walk.replace(root_translation=walk.root_translation[:first], rotations=walk.rotations[:first])
+    result = projector.project([(short, walk.source_identity)])[0]
+    m = result.track.metrics
+    assert result.track.config["backend"] == "warp"
+    assert m.success, m.failure_reason
+    assert m.mpjpe_mm < 120.0  # measured: 84 mm
+    sampled = [r for r in backend.reports if r.njobs >= config.samples]
+    assert sampled and all(r.njobs % config.samples == 0 for r in sampled)
+    assert sum(r.njobs for r in sampled) == result.compute["rollouts"]
+    replayed = projector.replay(short, walk.source_identity, result.control)
+    assert replayed.metrics == m
+    backend.close()

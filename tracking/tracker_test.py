@@ -15,6 +15,7 @@ from tracking.mujoco_backend import MujocoBackend
 from tracking.planning import plan_calls
 from tracking.reference import hold_pose
 from tracking.tracker import NONFINITE_REASON, PREPARE_ITEMS_PER_WORKER, Tracker, preparation_workers
+from tracking.types import recorded_steps
 
 IDENTITY = "adult-male"
 
@@ -139,6 +140,12 @@ def test_rollouts_from_one_state_equal_each_alone(walk):
                                                                                 alone.sensordata)
     assert not np.array_equal(together[0].state, together[1].state)  # the perturbations act
     assert (tracker.backend.cost.rollouts, tracker.backend.cost.steps) == (4, 4 * horizon)
+    strided = tracker.backend.run(copies[:1], every=7)[0]  # every 7th step and the last
+    rows = recorded_steps(horizon, 7)
+    assert strided.every == 7 and rows[-2:].tolist() == [48, 49]
+    assert np.array_equal(strided.state, together[0].state[rows])
+    with pytest.raises(InputError, match="every"):
+        tracker.backend.run(copies[:1], every=0)
 
 
 def test_feedforward_improves_standing(rest):

@@ -45,12 +45,24 @@ class Job:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Trajectory:
-    """What a rollout returns: the state after every step and the sensors of every step."""
+    """What a rollout returns: the state after every recorded step and that step's sensors
+    (every step by default; ``Backend.run(jobs, every=k)`` records the steps
+    ``recorded_steps(nstep, k)`` only)."""
 
     state: np.ndarray
-    """(nstep, nstate) mjSTATE_FULLPHYSICS after step t (time (t + 1) dt)."""
+    """(nrow, nstate) mjSTATE_FULLPHYSICS after step ``recorded_steps(nstep, every)[r]`` = t
+    (time (t + 1) dt); nrow = nstep when ``every`` is 1."""
     sensordata: np.ndarray
-    """(nstep, nsensordata) sensors computed during step t (at the state of time t dt)."""
+    """(nrow, nsensordata) sensors computed during the same step t (at the state of time t dt)."""
+    every: int = 1
+    """The recording stride the rollout ran with."""
+
+
+def recorded_steps(nstep: int, every: int = 1) -> np.ndarray:
+    """Steps a rollout of ``nstep`` steps records with stride ``every`` (>= 1): every
+    ``every``-th step (every - 1, 2 every - 1, ...) and always the last one, (ceil(nstep / every),)."""
+    steps = np.arange(every - 1, nstep, every)
+    return steps if nstep % every == 0 else np.append(steps, nstep - 1)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

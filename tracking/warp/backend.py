@@ -14,9 +14,10 @@ k - 1's outputs are read, so the host fills inputs (``tracking.warp.inputs``) an
 outputs while the device runs.
 
 Two result forms:
-- ``WarpBackend.run(jobs)`` returns ``Trajectory`` objects (every step's state and sensors), a
-  drop-in for the CPU backend's ``run`` (``tracking.metrics.evaluate`` applies unchanged); its
-  memory grows with nstep x nworld, so it is meant for tests, small batches and short horizons.
+- ``WarpBackend.run(jobs)`` returns ``Trajectory`` objects (every step's state and sensors, or
+  every k-th step's with ``every=k``), a drop-in for the CPU backend's ``run``
+  (``tracking.metrics.evaluate`` applies unchanged); its memory grows with nstep / k x nworld,
+  so it is meant for tests, small batches and short horizons (a sampling search's rollouts).
 - ``WarpBackend.track`` / ``run_reduced`` / ``iter_reduced`` reduce on the device to what
   ``tracking.metrics.evaluate`` reads (``tracking.warp.reduction``: ``FramePlan``, ``Reduced``),
   which ``evaluate_reduced_batch`` turns into the same ``TrackResult`` as ``evaluate``.
@@ -32,6 +33,7 @@ from concurrent.futures import ThreadPoolExecutor
 import mujoco
 import numpy as np
 
+from humos_sim.errors import InputError
 from tracking.controller import TrackConfig
 from tracking.planning import model_signature, plan_calls
 from tracking.result import TrackResult
@@ -51,6 +53,12 @@ _YIELD_WORLDS = 1024
 # qpos/qvel and controls, ~8.5 MB per 10 s pair): 32 GiB, ~3 800 such pairs, on the 128 GiB GPU
 # machines (our choice; the device splits a batch further by its own memory, plan_worlds).
 PREPARED_MEMORY_FRACTION = 0.25
+# Engines kept between calls (ours): two, so that a search alternating two batch shapes (the
+# samples of a planning round and the one-knot commits, tracking.projection) builds each once.
+ENGINE_CACHE = 2
+# Largest ratio of an engine's worlds to a batch's jobs for which the engine is reused (ours): a
+# padded world costs a full world's step, so a batch of under 1/8 of the worlds gets its own engine.
+ENGINE_REUSE_WASTE = 8
 
 
 @dataclasses.dataclass
@@ -99,33 +107,49 @@ class WarpBackend:
         self.reports: list[BatchReport] = []
         self.cost = Cost()
         """Cumulative rollouts, steps and device seconds of the delivered batches (``Backend.cost``)."""
-        self._engine_cache: tuple[tuple, Engine] | None = None
+        self._engines: list[tuple[tuple, Engine]] = []  # most recently used last
 
-    def _cached_engine(self, key: tuple) -> Engine | None:
-        """The last batch's engine if it was built for ``key`` (same tree, shapes, mode and job
-        count), else None; any other cached engine is released first, so that its device memory
-        is free before the next one is planned."""
-        cached, self._engine_cache = self._engine_cache, None
-        if cached is not None and cached[0] == key:
-            self._engine_cache = cached
-            return cached[1]
+    def _cached_engine(self, key: tuple, nstep: int, njobs: int) -> Engine | None:
+        """A recent engine built for ``key`` (same tree, batched fields, shapes, mode and stride)
+        that holds ``njobs`` jobs of ``nstep`` steps per batch: at least ``nstep`` steps, and
+        at least ``njobs`` worlds or as many as the memory allowed when it was planned, but not
+        more than ``ENGINE_REUSE_WASTE`` times the worlds needed. A batch that fills an engine
+        only in part pads it (``batch_inputs``), which costs less than building and capturing
+        a new one (a search alternating batch sizes, ``tracking.projection``). Else None, and
+        the least recently used engines are released until at most ``ENGINE_CACHE - 1`` stay,
+        so that their device memory is free before the next one is planned."""
+        for k, (cached_key, engine) in enumerate(self._engines):
+            worlds_ok = engine.nworld >= njobs or engine.nworld < engine.planned_jobs  # memory-bound
+            if (cached_key == key and engine.nstep >= nstep and worlds_ok
+                    and engine.nworld <= ENGINE_REUSE_WASTE * njobs):
+                self._engines.append(self._engines.pop(k))
+                return engine
+        del self._engines[:max(0, len(self._engines) - (ENGINE_CACHE - 1))]
         return None
 
-    def close(self) -> None:
-        """Free the cached engine's device and pinned host memory now."""
-        self._engine_cache = None
+    def _remember(self, key: tuple, engine: Engine) -> None:
+        """Keep ``engine`` as the most recently used (``_cached_engine``)."""
+        self._engines = [(k, e) for k, e in self._engines if e is not engine] + [(key, engine)]
 
-    def run(self, jobs: Sequence[Job], progress: Progress | None = None) -> list[Trajectory]:
-        """Every job's ``Trajectory`` (the state after every step, the sensors of every step),
-        like ``MujocoBackend.run``. Memory grows with nstep: for small batches."""
+    def close(self) -> None:
+        """Free the cached engines' device and pinned host memory now."""
+        self._engines = []
+
+    def run(self, jobs: Sequence[Job], progress: Progress | None = None, every: int = 1) -> list[Trajectory]:
+        """Every job's ``Trajectory`` (``Backend.run``: the state after every step, or every
+        ``every``-th, and that step's sensors), like ``MujocoBackend.run``. Device and host
+        memory grow with nstep / every: for small batches or short horizons."""
+        if every < 1:
+            raise InputError(f"argument 'every': expected a recording stride >= 1, got {every}")
         out: list[Trajectory | None] = [None] * len(jobs)
-        for idx, outputs in self._batches(jobs, None, "full", progress):
+        for idx, outputs in self._batches(jobs, None, "full", progress, every):
             states, sensors = outputs["states"], outputs["sensors"]
             for w, i in enumerate(idx):
                 job = jobs[i]
-                state = np.zeros((job.nstep, job.state0.size))
-                state[:, :states.shape[2]] = states[w, :job.nstep]
-                out[i] = Trajectory(state=state, sensordata=sensors[w, :job.nstep].astype(np.float64))
+                nrow = -(-job.nstep // every)
+                state = np.zeros((nrow, job.state0.size))
+                state[:, :states.shape[2]] = states[w, :nrow]
+                out[i] = Trajectory(state=state, sensordata=sensors[w, :nrow].astype(np.float64), every=every)
         return out  # type: ignore[return-value]  # every job was in one batch
 
     def run_reduced(self, jobs: Sequence[Job], plans: Sequence[FramePlan],
@@ -170,7 +194,7 @@ class WarpBackend:
 
     # ---- batching ----
     def _batches(self, jobs: Sequence[Job], plans: Sequence[FramePlan] | None, mode: str,
-                 progress: Progress | None) -> Iterator[tuple[list[int], dict[str, np.ndarray]]]:
+                 progress: Progress | None, every: int = 1) -> Iterator[tuple[list[int], dict[str, np.ndarray]]]:
         """Yield (job indices, ``Engine.outputs``) batch by batch, pipelined: batch k is
         launched before batch k - 1 is yielded, so the device runs it while the caller reads
         k - 1's outputs and the next inputs are filled. The outputs are valid until the
@@ -194,9 +218,9 @@ class WarpBackend:
             nslot = max(len(plans[i].edges) for i in members) if plans else 1
             nwindow = max(len(plans[i].frame_steps) for i in members) if plans else 1
             layout = plans[members[0]].layout if plans else None
-            engine_key = (tree_keys[id(template)], jobs[members[0]].control_spec, tuple(fields), nstep_max,
-                          nframe, nslot, nwindow, ncontrol, qfrc, mode, len(members))
-            engine = self._cached_engine(engine_key)
+            engine_key = (tree_keys[id(template)], jobs[members[0]].control_spec, tuple(fields),
+                          nframe, nslot, nwindow, ncontrol, qfrc, mode, every)
+            engine = self._cached_engine(engine_key, nstep_max, len(members))
             options = self.options if engine is None else engine.options
             for doubling in range(_MAX_BUFFER_DOUBLINGS + 1):
                 build = 0.0
@@ -204,12 +228,13 @@ class WarpBackend:
                     t0 = time.perf_counter()
                     io_bytes, host_bytes = io_bytes_per_world(nstep_max, nframe, nslot, nwindow, ncontrol,
                                                               template.nq, template.nv, template.nsensordata, qfrc,
-                                                              mode)
+                                                              mode, every)
                     per_world = data_bytes_per_world(template, options, self.device) + io_bytes
                     nworld = plan_worlds(per_world, len(members), options, self.device, host_bytes)
                     engine = Engine(template, fields, nworld, nstep_max, nframe, nslot, nwindow, ncontrol,
-                                    int(qfrc), mode, self.device, options, layout, self.max_speed)
+                                    int(qfrc), mode, self.device, options, layout, self.max_speed, every)
                     engine.bytes_per_world = per_world
+                    engine.planned_jobs = len(members)
                     build = time.perf_counter() - t0
                 done, flight = [], None
                 try:
@@ -236,7 +261,7 @@ class WarpBackend:
                     if flight is not None:  # an overflow, or the caller stopped: let it finish first
                         engine.wait(flight[1])
                 if len(done) == len(members):
-                    self._engine_cache = (engine_key, engine)
+                    self._remember(engine_key, engine)
                     break
                 engine = None  # releases the overflowed engine before the larger one is planned
                 members = [i for i in members if i not in set(done)]

@@ -19,6 +19,7 @@ from tracking.controller import TrackConfig, build_model
 from tracking.metrics import evaluate
 from tracking.mujoco_backend import MujocoBackend
 from tracking.tracker import NONFINITE_REASON, Tracker, _prepare, track
+from tracking.types import recorded_steps
 from tracking.warp import backend as wb
 from tracking.warp import engine as warp_engine
 from tracking.warp import inputs as warp_inputs
@@ -295,20 +296,34 @@ def test_slots_hold_while_the_device_lags(runs, monkeypatch):
 
 def test_engine_reused_across_calls(runs):
     """A second call with the same jobs reuses the engine (device arrays, host buffers) and
-    gives the same outcome; jobs of another shape get a new engine."""
-    config, jobs, plans = runs["config"], runs["jobs"][:2], runs["plans"][:2]
+    gives the same outcome; a smaller batch of the same shapes pads it; one identity (no batched
+    fields) and a recording stride are other engines, the stride's rows the every-step run's at
+    ``recorded_steps``."""
+    config, jobs, plans = runs["config"], runs["jobs"], runs["plans"]
     backend = tw.WarpBackend(tw.WarpOptions(device="cpu"), max_speed=config.max_speed)
     first = backend.run_reduced(jobs, plans)
     again = backend.run_reduced(jobs, plans)
+    padded = backend.run_reduced(jobs[:2], plans[:2])
     other = backend.run_reduced(jobs[:1], plans[:1])
-    assert [r.build_seconds > 0 for r in backend.reports] == [True, False, True]
+    assert [r.build_seconds > 0 for r in backend.reports] == [True, False, False, True]
+    assert backend.reports[2].nworld == 3 and backend.reports[2].njobs == 2
+    for a, b in zip(padded, first):
+        assert np.array_equal(a.frame_qpos, b.frame_qpos)  # the padding world changes nothing
+    short = [dataclasses.replace(j, control=j.control[:23]) for j in jobs[:2]]
+    full, strided = backend.run(short), backend.run(short, every=5)
+    assert [r.build_seconds > 0 for r in backend.reports[4:]] == [True, True]
+    rows = recorded_steps(23, 5)
+    assert rows.tolist() == [4, 9, 14, 19, 22]
+    for a, b in zip(full, strided):
+        assert b.every == 5 and np.array_equal(a.state[rows], b.state)
+        assert np.array_equal(a.sensordata[rows], b.sensordata)
     for a, b in zip(first, again):
         assert np.array_equal(a.frame_qpos, b.frame_qpos) and np.array_equal(a.window_means, b.window_means)
         assert np.array_equal(a.step_scalars, b.step_scalars)
         assert np.array_equal(a.first_touch_step, b.first_touch_step)
     assert np.allclose(other[0].frame_qpos, first[0].frame_qpos, atol=1e-6)  # float32, batch-size order
     backend.close()
-    assert backend._engine_cache is None
+    assert backend._engines == []
 
 
 def test_threaded_control_fill_gives_same_outcome(runs, monkeypatch):

@@ -11,7 +11,8 @@ once per batch. ``launch`` enqueues a batch whose inputs were filled into ``stag
 (``tracking.warp.inputs``) and returns a ``Launched``; ``wait`` blocks until its ``outputs``
 are on the host.
 
-Two modes: "full" records every step's state and sensors (``WarpBackend.run``), "reduced"
+Two modes: "full" records every step's state and sensors, or every ``every``-th step's
+(``WarpBackend.run``), "reduced"
 what ``tracking.warp.reduction.Reduced`` holds (``WarpBackend.iter_reduced``).
 """
 
@@ -85,15 +86,17 @@ class Engine:
 
     def __init__(self, template: mujoco.MjModel, fields: list[str], nworld: int, nstep: int, nframe: int, nslot: int,
                  nwindow: int, ncontrol: int, nqfrc: int, mode: str, device: str, options: WarpOptions,
-                 plan_layout: Layout | None, max_speed: float):
+                 plan_layout: Layout | None, max_speed: float, every: int = 1):
         self.template, self.fields, self.nworld, self.nstep = template, fields, nworld, nstep
+        self.every = every
+        """"full" mode's recording stride (``tracking.types.recorded_steps``)."""
         self.mode, self.device, self.options, self.max_speed = mode, device, options, max_speed
         self.nu, self.has_mocap = ncontrol_layout(template, ncontrol)
         self.njoint = template.nv - 6
         self.has_qfrc = 1 if nqfrc else 0
         reduce = mode == "reduced"
         specs = array_specs(nstep, nframe, nslot, nwindow, ncontrol, template.nq, template.nv,
-                             template.nsensordata, bool(nqfrc), mode)
+                             template.nsensordata, bool(nqfrc), mode, every)
         self.cuda = wp.get_device(device).is_cuda
         with wp.ScopedDevice(device):
             self.m = mjw.put_model(template, batch_sizes={f: nworld for f in fields})
@@ -122,6 +125,9 @@ class Engine:
         self._next = 0
         self.bytes_per_world = 0
         """Device bytes per world it was planned with (set by its builder, for BatchReport)."""
+        self.planned_jobs = nworld
+        """Jobs of the call it was planned for (set by its builder): more than ``nworld`` when the
+        memory limited its worlds."""
         self._graphs: dict = {}  # captured CUDA graphs (``_captured``)
         self.warm = False
 
@@ -149,7 +155,7 @@ class Engine:
         wp.launch(kernels.post_step, dim=self.nworld,
                   inputs=[d.xpos, d.sensordata, self.step, self.nsteps, self.qpos_init,
                           float(self.template.opt.timestep), float(self.max_speed), reduce,
-                          1 if self.mode == "full" else 0, self.wrench_adr, self.assist_adr, self.touch_adr,
+                          1 if self.mode == "full" else 0, self.every, self.wrench_adr, self.assist_adr, self.touch_adr,
                           self.body_ids, self.frame_slot],
                   outputs=[d.qpos, d.qvel, self.acc, self.scalars, self.frame_xpos, self.states, self.sensors,
                            self.diverged, self.touch])

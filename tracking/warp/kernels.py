@@ -131,6 +131,7 @@ def post_step(
     max_speed: float,
     reduce: int,
     full: int,
+    every: int,
     wrench_adr: int,
     assist_adr: int,
     touch_adr: wp.array(dtype=int),
@@ -149,8 +150,9 @@ def post_step(
     touch_out: wp.array2d(dtype=int),
 ):
     """After step k: reduce its sensors (computed at time k dt) and FK, or store the whole state
-    (time (k + 1) dt) and sensors; flag divergence and the first non-foot floor contact. A world
-    that diverged is put back at its initial pose, so it cannot disturb the shared buffers."""
+    (time (k + 1) dt) and sensors (every ``every``-th step and the last); flag divergence and the
+    first non-foot floor contact. A world that diverged is put back at its initial pose, so it
+    cannot disturb the shared buffers."""
     worldid = wp.tid()
     step = step_in[0]
     if reduce and step < frame_slot_in.shape[1]:
@@ -160,15 +162,16 @@ def post_step(
                 frame_xpos_out[worldid, frame, j] = xpos_in[worldid, body_ids[j]]
     if step >= nstep_in[worldid]:
         return
-    if full:
-        state_out[worldid, step, 0] = float(step + 1) * timestep
+    if full and ((step + 1) % every == 0 or step + 1 == nstep_in[worldid]):
+        row = step // every  # tracking.types.recorded_steps: every every-th step and the last
+        state_out[worldid, row, 0] = float(step + 1) * timestep
         nq = qpos_out.shape[1]
         for i in range(nq):
-            state_out[worldid, step, 1 + i] = qpos_out[worldid, i]
+            state_out[worldid, row, 1 + i] = qpos_out[worldid, i]
         for i in range(qvel_out.shape[1]):
-            state_out[worldid, step, 1 + nq + i] = qvel_out[worldid, i]
+            state_out[worldid, row, 1 + nq + i] = qvel_out[worldid, i]
         for i in range(sensordata_in.shape[1]):
-            sensor_out[worldid, step, i] = sensordata_in[worldid, i]
+            sensor_out[worldid, row, i] = sensordata_in[worldid, i]
     if reduce:
         # floor_wrench: what the body exerts on the floor, about the contact centroid point
         force = -wp.vec3(sensordata_in[worldid, wrench_adr + 1], sensordata_in[worldid, wrench_adr + 2],

@@ -35,10 +35,10 @@ _FULL_OUTPUTS = ("states", "sensors")
 
 
 def array_specs(nstep: int, nframe: int, nslot: int, nwindow: int, ncontrol: int, nq: int, nv: int,
-                 nsensor: int, nqfrc: bool, mode: str) -> dict[str, tuple[tuple[int, ...], type]]:
+                 nsensor: int, nqfrc: bool, mode: str, every: int = 1) -> dict[str, tuple[tuple[int, ...], type]]:
     """Per-world shape (the leading nworld axis left out) and dtype of each engine array besides
     MJWarp's; an array that the mode (or a job without applied forces) does not use gets one
-    element per world."""
+    element per world. "full" mode records ceil(nstep / every) rows (``tracking.types.recorded_steps``)."""
     njoint = nv - 6
     nacc = kernels.NACC_FIXED + njoint
     always = {"nsteps": ((), int), "control": ((nstep, ncontrol), float), "qfrc": ((nstep, nv), float),
@@ -52,7 +52,8 @@ def array_specs(nstep: int, nframe: int, nslot: int, nwindow: int, ncontrol: int
                "ref_xpos": ((nframe, NUM_JOINTS), wp.vec3), "joint_error": ((nframe, NUM_JOINTS), float),
                "relative_error": ((nframe, NUM_JOINTS), float), "hinge_error": ((nframe, njoint), float),
                "scalars": ((nstep, _NSCALAR), float)}
-    full = {"states": ((nstep, 1 + nq + nv), float), "sensors": ((nstep, nsensor), float)}
+    nrow = -(-nstep // every)
+    full = {"states": ((nrow, 1 + nq + nv), float), "sensors": ((nrow, nsensor), float)}
     unused = ({"qfrc"} if not nqfrc else set()) | (set(full) if mode == "reduced" else set(reduced))
     return {name: ((1,) * len(shape) if name in unused else shape, dtype)
             for name, (shape, dtype) in {**always, **reduced, **full}.items()}
@@ -66,10 +67,10 @@ def host_arrays(nqfrc: bool, mode: str) -> tuple[tuple[str, ...], tuple[str, ...
 
 
 def io_bytes_per_world(nstep: int, nframe: int, nslot: int, nwindow: int, ncontrol: int, nq: int, nv: int,
-                     nsensor: int, nqfrc: bool, mode: str) -> tuple[int, int]:
+                       nsensor: int, nqfrc: bool, mode: str, every: int = 1) -> tuple[int, int]:
     """(device, host) bytes one world's inputs and outputs take besides its MJWarp Data and
     model rows: the engine arrays, and their host buffers in the engine's two slots."""
-    specs = array_specs(nstep, nframe, nslot, nwindow, ncontrol, nq, nv, nsensor, nqfrc, mode)
+    specs = array_specs(nstep, nframe, nslot, nwindow, ncontrol, nq, nv, nsensor, nqfrc, mode, every)
     size = {name: math.prod(shape) * wp.types.type_size_in_bytes(dtype) for name, (shape, dtype) in specs.items()}
     uploads, downloads = host_arrays(nqfrc, mode)
     return sum(size.values()), 2 * sum(size[name] for name in uploads + downloads)
