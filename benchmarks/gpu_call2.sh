@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # GPU call 2 of 2 (carry .gpucarry/c2; right after benchmarks/gpu_call1.sh on the same warm
 # machine): assembles warp-lang and installs MuJoCo + MuJoCo Warp under /tmp/site, runs the
-# gpu-marked tests, then benchmarks/tracking_gpu.py with the given arguments. Results in $OUT.
+# gpu-marked tests, then benchmarks/tracking_gpu.py (or $BENCH) with the given arguments. Results in $OUT.
 # Warp's CUDA kernel cache: restored from .gpucarry/c2/warpcache.tar.xz when that exists, and
 # returned as $OUT/warpcache.tar.xz (binaries and metadata, no sources) when it fits
 # WARPCACHE_MAX_BYTES, so that later calls load the kernels instead of compiling them again.
@@ -27,7 +27,8 @@ T0=$(date +%s)
 # shellcheck disable=SC2086  # TEST_PATHS: a space-separated list
 timeout "${TEST_S:-200}" python3 -m pytest ${TEST_PATHS:-humos_sim/physics tracking/warp/backend_test.py} -q -rs -p no:cacheprovider -m gpu 2>&1 | tee "$OUT/tests.log"
 LEFT=$(( ${BENCH_UNTIL_S:-500} - ($(date +%s) - T0) ))
-timeout "$LEFT" python3 benchmarks/tracking_gpu.py "$@" 2>&1 | grep -v Warning | tee "$OUT/tracking_gpu.log"
+BENCH=${BENCH:-benchmarks/tracking_gpu.py}  # or benchmarks/projection_gpu.py
+timeout "$LEFT" python3 "$BENCH" "$@" 2>&1 | grep -v Warning | tee "$OUT/$(basename "$BENCH" .py).log"
 RC=$?
 # what a later call can carry beside c2's ~46 MB and the ~11 MB repository, under its 64 MiB
 WARPCACHE_MAX_BYTES=${WARPCACHE_MAX_BYTES:-10000000}

@@ -53,9 +53,10 @@ _YIELD_WORLDS = 1024
 # qpos/qvel and controls, ~8.5 MB per 10 s pair): 32 GiB, ~3 800 such pairs, on the 128 GiB GPU
 # machines (our choice; the device splits a batch further by its own memory, plan_worlds).
 PREPARED_MEMORY_FRACTION = 0.25
-# Engines kept between calls (ours): two, so that a search alternating two batch shapes (the
-# samples of a planning round and the one-knot commits, tracking.projection) builds each once.
-ENGINE_CACHE = 2
+# Engines kept between calls (ours): three, so that a search alternating three batch shapes (the
+# samples of a planning round, its rescue rounds on a few clips, the one-knot commits;
+# tracking.projection) builds each once.
+ENGINE_CACHE = 3
 # Largest ratio of an engine's worlds to a batch's jobs for which the engine is reused (ours): a
 # padded world costs a full world's step, so a batch of under 1/8 of the worlds gets its own engine.
 ENGINE_REUSE_WASTE = 8
