@@ -19,6 +19,13 @@ Usage::
     python benchmarks/plausibility.py --out runs/plausibility --sim-clips walk,punch,kick  # + simulated on a subset
     python benchmarks/plausibility.py --out runs/plausibility --sim-clips all --jobs 16     # everything
     python benchmarks/plausibility.py --out runs/plausibility --docs docs      # tables + PNGs for docs/
+    python benchmarks/plausibility.py --out runs/plausibility --proj-clips walk,run --proj-backend warp \
+        --proj-samples 64 --proj-max-seconds 2    # + the projected figures (clean + moderate severities)
+
+The projected figures (``eval.verdict.projected_figures_many``) of every (``--proj-clips`` clip,
+identity, ``--proj-specs`` spec) item missing them are searched in ONE lock-step
+``Projector.project`` call (every round's samples of all items in one backend call: on
+``--proj-backend warp`` hundreds of items fill a GPU), each motion cut to ``--proj-max-seconds``.
 
 Figures are appended per item to ``items.jsonl`` under ``--out`` (resumable: a re-run
 computes only the missing items). ``--write-calibration PATH`` writes the calibration of all clean
@@ -35,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.corruptions import CORRUPTIONS, severities
+from eval.corruptions import CORRUPTIONS, parse_corruption, severities
 from eval.runner import read_items
 from eval.verdict import (
     CALIBRATION_CLIPS,
@@ -45,10 +52,13 @@ from eval.verdict import (
     calibrate,
     calibrated_thresholds,
     clean_motions,
+    default_projector,
     figures,
     judge,
+    projected_figures_many,
     save_calibration,
 )
+from humos_sim.errors import InputError
 
 CLEAN = "clean"
 CALIBRATION_DATA = ("the 14 upright DeepMimic clips at 20 fps with their feet planted (humos_sim.data.contact."
@@ -107,6 +117,63 @@ def compute(out: Path, clips, identities, sim_clips: set[str], jobs: int = 1) ->
         if pool:
             pool.close()
     return [row for row in done.values() if row["clip"] in clips and row["identity"] in identities]
+
+
+def moderate_specs() -> tuple[str, ...]:
+    """``clean`` and every corruption's moderate severity: the projected items by default."""
+    return (CLEAN, *(severities(name)[1].spec for name in CORRUPTIONS))
+
+
+def parse_specs(text: str) -> tuple[str, ...]:
+    """``clean,skate:0.3,...`` -> specs (``clean`` or a corruption ``NAME:VALUE``); bad ones raise InputError."""
+    specs = tuple(t.strip() for t in text.split(",") if t.strip())
+    if not specs:
+        raise InputError("--proj-specs: expected a comma-separated list of 'clean' and NAME:VALUE corruptions")
+    return tuple(spec if spec == CLEAN else parse_corruption(spec).spec for spec in specs)
+
+
+def projection_settings(rows: list[dict]) -> dict | None:
+    """The one ``proj_settings`` of the rows with projected figures, with their clips and
+    identities (None: no such row); rows projected with different settings cannot share a
+    calibration (InputError)."""
+    settings = {json.dumps(r["proj_settings"], sort_keys=True) for r in rows if "proj_settings" in r}
+    if len(settings) > 1:
+        raise InputError(f"projected rows made with different settings ({'; '.join(sorted(settings))}): "
+                         "expected one --proj-samples / --proj-max-seconds / --proj-backend per --out folder")
+    if not settings:
+        return None
+    projected = [r for r in rows if "proj_settings" in r]
+    return {**json.loads(settings.pop()), "clips": sorted({r["clip"] for r in projected}),
+            "identities": sorted({r["identity"] for r in projected})}
+
+
+def compute_projected(out: Path, rows: list[dict], clips, identities, specs, projector,
+                      max_seconds: float) -> list[dict]:
+    """Add the projected figures to the rows of (clip in ``clips``, identity, spec in ``specs``)
+    that lack them, all searched in one ``projected_figures_many`` call, with ``proj_settings``
+    (samples, max_seconds, backend: what the calibration records); the completed rows are
+    appended to ``items.jsonl`` (the last row of a key wins)."""
+    by_key = {r["key"]: r for r in rows}
+    todo = [(clip, identity, spec) for clip in clips for identity in identities for spec in specs
+            if "proj_upright_fraction" not in by_key.get(item_key(clip, identity, spec), {"proj_upright_fraction": 0})]
+    if not todo:
+        return rows
+    items, keys = [], []
+    for clip, identity in dict.fromkeys((c, i) for c, i, _ in todo):
+        for _, _, motion, body in clean_motions((clip,), (identity,)):
+            for c, i, spec in todo:
+                if (c, i) == (clip, identity):
+                    items.append((motion if spec == CLEAN else parse_corruption(spec).apply(motion), body))
+                    keys.append(item_key(clip, identity, spec))
+    print(f"projecting {len(items)} items in one search ...", file=sys.stderr)
+    results = projected_figures_many(items, projector, max_seconds)
+    settings = {"samples": projector.config.samples, "max_seconds": max_seconds,
+                "backend": projector.tracker.backend.name}
+    with open(out / "items.jsonl", "a") as f:
+        for key, figs in zip(keys, results):
+            by_key[key] = {**by_key[key], **figs, "proj_settings": settings}
+            f.write(json.dumps(by_key[key]) + "\n")
+    return list(by_key.values())
 
 
 def auroc(clean: list[float], bad: list[float], direction: str) -> float:
@@ -174,13 +241,18 @@ def report(rows: list[dict], clips, docs: Path | None) -> str:
         best[spec] = (top, scores[top])
         lines.append(f"| {spec} | " + " | ".join("–" if math.isnan(v) else f"{v:.3f}" for v in scores.values())
                      + f" | {top} ({scores[top]:.3f}) |")
-    kinematic = [{k: v for k, v in r.items() if not k.startswith("sim_")} for r in rows]
+    other = {c.figure for c in CRITERIA if c.source != "kinematic"}
+    kinematic = [{k: v for k, v in r.items() if k not in other} for r in rows]
     lines += _loco_table(kinematic, clips, specs, f"kinematic criteria, {len(clips)} clips")
-    simulated = sorted({r["clip"] for r in rows if "sim_fall_fraction" in r})
-    if simulated:  # held out: the simulated clips; thresholds from all other clips that have the figure
-        lines += _loco_table(kinematic, simulated, specs, f"kinematic criteria, held out: {', '.join(simulated)}")
-        lines += _loco_table(rows, simulated, specs,
-                             f"kinematic + simulated criteria, held out: {', '.join(simulated)}")
+    for source in dict.fromkeys(c.source for c in CRITERIA if c.source != "kinematic"):
+        own = {c.figure for c in CRITERIA if c.source == source}
+        held = sorted({r["clip"] for r in rows if own & set(r)})
+        if not held:  # held out: the clips with the source; thresholds from all other clips that have it
+            continue
+        with_source = [{k: v for k, v in r.items() if k not in other - own} for r in rows]
+        lines += _loco_table(kinematic, held, specs, f"kinematic criteria, held out: {', '.join(held)}")
+        lines += _loco_table(with_source, held, specs,
+                             f"kinematic + {source} criteria, held out: {', '.join(held)}")
     text = "\n".join(lines) + "\n"
     if docs is not None:
         _plots(rows, criteria, docs)
@@ -233,6 +305,17 @@ def main(argv=None) -> int:
     parser.add_argument("--clips", default=",".join(CALIBRATION_CLIPS))
     parser.add_argument("--identities", default=",".join(CALIBRATION_IDENTITIES))
     parser.add_argument("--sim-clips", default="", help="clips whose items also get the simulated figures")
+    parser.add_argument("--proj-clips", default="", help="clips whose items also get the projected figures")
+    parser.add_argument("--proj-identities", default=None,
+                        help="identities of the projected items (default: all of --identities)")
+    parser.add_argument("--proj-backend", default="mujoco", choices=("mujoco", "warp"),
+                        help="rollout backend of the projection (default: the CPU's mujoco.rollout)")
+    parser.add_argument("--proj-samples", type=int, default=None, metavar="N",
+                        help="projection rollouts per round (default: ProjectionConfig's)")
+    parser.add_argument("--proj-max-seconds", type=float, default=2.0, metavar="S",
+                        help="cut each projected motion to its first S seconds (default 2)")
+    parser.add_argument("--proj-specs", default=",".join(moderate_specs()),
+                        help="specs of the projected items (default: clean and the moderate severities)")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes")
     parser.add_argument("--docs", default=None, help="folder for plausibility_roc.png (e.g. docs)")
     parser.add_argument("--write-calibration", default=None, metavar="PATH",
@@ -243,10 +326,28 @@ def main(argv=None) -> int:
     clips = tuple(c for c in args.clips.split(",") if c)
     identities = tuple(i for i in args.identities.split(",") if i)
     sim_clips = set(clips) if args.sim_clips == "all" else {c for c in args.sim_clips.split(",") if c}
+    proj_clips = tuple(c for c in args.proj_clips.split(",") if c)
+    if not set(proj_clips) <= set(clips):
+        extra = ", ".join(sorted(set(proj_clips) - set(clips)))
+        raise InputError(f"--proj-clips: expected clips of --clips, got {extra}")
+    if proj_clips and not (args.proj_max_seconds > 0):
+        raise InputError(f"--proj-max-seconds: expected a positive number of seconds, got {args.proj_max_seconds:g}")
+    if args.proj_samples is not None and args.proj_samples < 1:
+        raise InputError(f"--proj-samples: expected a positive integer, got {args.proj_samples}")
+    proj_specs = parse_specs(args.proj_specs)
+    proj_identities = identities if args.proj_identities is None else tuple(
+        i for i in args.proj_identities.split(",") if i)
+    if not set(proj_identities) <= set(identities):
+        raise InputError(f"--proj-identities: expected identities of --identities, got {args.proj_identities}")
     rows = compute(out, clips, identities, sim_clips, args.jobs)
+    if proj_clips:
+        projector = default_projector(args.proj_samples, args.proj_backend)
+        rows = compute_projected(out, rows, proj_clips, proj_identities, proj_specs, projector,
+                                 args.proj_max_seconds)
     print(report(rows, clips, Path(args.docs) if args.docs else None))
     if args.write_calibration:
-        cal = calibrate([r for r in rows if r["spec"] == CLEAN], CALIBRATION_DATA)
+        clean = [r for r in rows if r["spec"] == CLEAN]
+        cal = calibrate(clean, CALIBRATION_DATA, projection=projection_settings(clean))
         save_calibration(cal, args.write_calibration)
         print(f"calibration ({len(cal['thresholds'])} criteria) -> {args.write_calibration}")
         for figure, t in cal["thresholds"].items():

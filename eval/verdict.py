@@ -12,10 +12,13 @@ Figures come from **sources**, each a function ``(motion, body) -> {figure: valu
   analytic ZMP against the base of support (``eval.metrics``), root and joint smoothness;
 - ``simulated`` (:func:`simulated_figures`): open-loop PD tracking in MuJoCo (``tracking``,
   via ``eval.runner.simulation_metrics``): how long the humanoid stays up, and how much
-  residual force the assisted tracker needs.
+  residual force the assisted tracker needs;
+- ``projected`` (:func:`projected_figures`, :func:`projected_figures_many` for many items in one
+  lock-step search): the physics projection (``tracking.projection.Projector``): how long the
+  searched, unassisted humanoid stays up, and how far it had to depart from the motion to do so.
 
-A new source (e.g. a physics projection's success and correction) is one more entry of
-``SOURCES`` and its ``Criterion`` rows; calibration and the benchmark pick them up unchanged.
+A new source is one more entry of ``SOURCES`` and its ``Criterion`` rows; calibration and the
+benchmark pick them up unchanged.
 A figure that is undefined for a motion (NaN: no supported frame has a ZMP) leaves its criterion
 unjudged, and says so.
 
@@ -27,8 +30,14 @@ Definitions of the kinematic figures (motion at its own fps; docs/plausibility.m
   stays above the floor when it is lowest (robust to flight phases, which are rarer).
 - ``foot_slide_cm_s``: over the frame pairs with a foot joint (ankles, toes) in contact (below its
   rest height + 1.5 cm in both frames; ``physics.losses``), the median horizontal speed of the
-  slowest joint in contact: a body on the floor has a foot that stays put (the pivot of a turn
-  included), while a sliding body has none; NaN without contact.
+  slowest joint in contact; NaN without contact. Reported, not judged: retargeted clean clips
+  skim the floor with fast feet (docs/plausibility.md), ``contact_slide_cm_s`` judges sliding.
+- ``contact_slide_cm_s``: over the frame pairs with some vertex within ``CONTACT_HEIGHT`` of the
+  floor in both frames, the horizontal speed of the slowest such vertex (the contact point that
+  moves least: the sole under a planted foot, the pivot of a turn), then the
+  ``CONTACT_SLIDE_PERCENTILE``-th percentile over those pairs. Static friction holds a loaded
+  contact point still, so a clean clip has frames where it reads 0, however fast its other feet
+  skim the floor; ``skate:V`` moves every contact point by V, in every frame. NaN without contact.
 - ``friction_p90``: over the supported frames (some vertex low and slow: the base of support),
   the 90th percentile of the friction coefficient the CoM's acceleration needs,
   ``|a_xy| / (g + a_z)`` (capped at ``FRICTION_CAP`` where the floor would have to pull).
@@ -39,16 +48,37 @@ Definitions of the kinematic figures (motion at its own fps; docs/plausibility.m
   ZMP lies outside the base of support on 60-100 % of the frames (its second differences amplify
   the capture's noise), so their limits sit where no corruption reaches them alone
   (docs/plausibility.md).
+- ``floor_pull_m_s``: the unilateral contact law in impulse form. The floor can only push, so over
+  any interval the CoM's vertical velocity can drop by at most g times its length (free fall):
+  ``v_z(t + W) - v_z(t) >= -g W``. The figure is the largest violation over windows of
+  ``W = FLOOR_PULL_WINDOW_S`` (``max(0, -(v_z(t + W) - v_z(t)) - g W)``, m/s: the velocity the
+  floor would have to take away by pulling), with ``v_z`` the first difference of the CoM height
+  (HUMOS mass model, ``physics.zmp.center_of_mass``). ``speed:K`` multiplies accelerations by K^2:
+  a flight phase then falls at K^2 g. Windowed rather than per frame: the 20 fps second
+  difference of the clean run already asks for -2.7 g in one frame (a capture artefact,
+  docs/plausibility.md); over 0.2 s it cancels against the landing.
 - ``root_jump_cm``: largest distance of the root from the midpoint of its two neighbours
   (``|x[t] - (x[t-1] + x[t+1]) / 2|``, i.e. acceleration x dt^2 / 2).
 - ``joint_jitter_deg``: median over interior frames of the mean over joints of the angle between
   each joint's rotation and the half-way slerp of its neighbours.
+
+Projected figures (``tracking.projection``, docs/projection.md), on the motion cut to its first
+``max_seconds`` (the search costs tens of CPU seconds per second of motion):
+
+- ``proj_upright_fraction``: share of the clip the projected humanoid stays up (1 on success;
+  track's fall rules), a ``min`` criterion;
+- ``proj_root_dev_cm``, ``proj_hinge_dev_deg``: the correction, the mean over frames of the
+  distance of the projected pelvis from the reference's and of the mean |projected - reference|
+  hinge angle (``ProjectionResult.correction``). The simulated feet hold by friction, so a
+  skating clip needs a root correction that grows with V t; a sped-up clip needs torques beyond
+  the humanoid's limits, hence falls or departs.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime
+import functools
 import importlib.resources
 import json
 import math
@@ -71,6 +101,8 @@ from humos_sim.io import atomic_write_bytes
 from humos_sim.physics.zmp import center_of_mass
 from humos_sim.skeleton import FOOT_JOINTS
 from tracking import TrackConfig
+from tracking.projection import Projector
+from tracking.projection_config import ProjectionConfig
 
 CALIBRATION_FILE = "calibration.json"
 CALIBRATION_VERSION = 1
@@ -84,6 +116,20 @@ CALIBRATION_MARGIN = 0.25
 GROUND_GAP_PERCENTILE = 10.0  # ours: the body's lowest 10 % of frames (flights are rarer in the clips)
 FRICTION_PERCENTILE = 90.0  # ours: the 10 % hardest supported frames, robust to single-frame noise
 FRICTION_CAP = 10.0  # ours: "the floor would have to pull" (g + a_z <= g / FRICTION_CAP) reads as 10
+# Ours: a vertex within 1 cm of the floor touches it (twice CONTACT_TOL, the metrics' 5 mm, so a
+# sole resting on the floor with the skinning's few-mm ripple counts); measured leave-one-clip-out:
+# with 5 mm 5.7 % of the clean items read implausible, with 1 cm none (docs/plausibility.md).
+CONTACT_HEIGHT = 0.01  # m
+# Ours, measured: a planted contact point stands still in at least 10 % of the contact frames of
+# every clean clip; the median reads the skimming feet (dance_b: up to 0.7 m/s), the 25th
+# percentile the run's short stances (0.28 m/s on tall-male; docs/plausibility.md).
+CONTACT_SLIDE_PERCENTILE = 10.0
+# Ours, measured: longer than a one-frame capture artefact at 20 fps (the clean run), shorter than
+# the flights of the clips (0.3-0.5 s); with 0.1 s the clean run reads 0.7 m/s, with 0.3 s the
+# sped-up dances read 0 (docs/plausibility.md).
+FLOOR_PULL_WINDOW_S = 0.2
+# Ours: the projection's clip-length cap (its search costs tens of CPU seconds per second of motion).
+PROJECTION_MAX_SECONDS = 2.0
 # The clean data of the calibration (docs/plausibility.md): the upright DeepMimic clips on their
 # fitted body (``source-p``) and retargeted onto these presets (``simple-p``), at 20 fps.
 CALIBRATION_CLIPS = (
@@ -125,9 +171,18 @@ CRITERIA: tuple[Criterion, ...] = (
     # floor 0.5 cm: CONTACT_TOL, the metrics' contact tolerance (docs/design.md).
     Criterion("ground_gap_cm", "kinematic", "max", "cm", "feet float above the floor by",
               "support: a body that never touches the floor falls", floor=0.5),
-    # floor 1 cm/s: 10 x the Skate metric's numerical zero (SKATE_SPEED_TOL, 1 mm/s).
+    # floor 1 cm/s: 10 x the Skate metric's numerical zero (SKATE_SPEED_TOL, 1 mm/s). Reported, not
+    # judged: clean retargeted clips skim the floor at up to 1.1 m/s (docs/plausibility.md).
     Criterion("foot_slide_cm_s", "kinematic", "max", "cm/s", "feet in contact slide at",
-              "friction: a loaded foot does not slide", floor=1.0),
+              "friction: a loaded foot does not slide", floor=1.0, judged=False),
+    # floor 2 cm/s: 1 mm per frame at 20 fps, below what a capture resolves (ours); the planted clean
+    # clips read 0-0.9.
+    Criterion("contact_slide_cm_s", "kinematic", "max", "cm/s", "the stillest contact point slides at",
+              "friction: a loaded contact point does not slide", floor=2.0),
+    # floor 0.2 m/s: +-2.5 mm of CoM height error per frame (a capture's and the skinning's, ours)
+    # changes a difference of two 20 fps velocities by up to 4 x 2.5 mm x 20 /s = 0.2 m/s.
+    Criterion("floor_pull_m_s", "kinematic", "max", "m/s", "the floor would have to pull the CoM down by",
+              "unilateral contact: the floor only pushes, the CoM falls at most at g", floor=0.2),
     # floor 0.3: a friction coefficient every floor offers (shoe on concrete ~0.6-0.8, ours).
     # Reported, not judged: the second differences of clean 20 fps mocap already ask for mu up to
     # 1.8 (dance_a); leave-one-clip-out, judging it adds 7 points of detection at speed:1.5 for 5.7
@@ -148,7 +203,16 @@ CRITERIA: tuple[Criterion, ...] = (
     Criterion("sim_residual_pct_bw", "simulated", "max", "% body weight",
               "the assisted tracker needs a residual force of",
               "dynamics: no external force beyond the floor's"),
+    Criterion("proj_upright_fraction", "projected", "min", "of the clip",
+              "the projected (searched, unassisted) humanoid stays up for",
+              "dynamics: the body can perform the motion with its own joint torques"),
+    Criterion("proj_root_dev_cm", "projected", "max", "cm", "the projection moves the root off the motion by",
+              "friction and dynamics: what the body can perform stays close to the motion"),
+    Criterion("proj_hinge_dev_deg", "projected", "max", "deg", "the projection turns the joints off the motion by",
+              "dynamics: the joint torques the motion needs are within the body's limits"),
 )
+FRACTION_FIGURES = ("sim_fall_fraction", "proj_upright_fraction")
+"""Figures that are a share of the clip (reported in %)."""
 CRITERION = {c.figure: c for c in CRITERIA}
 
 
@@ -174,11 +238,16 @@ def kinematic_figures(motion, body) -> dict[str, float]:
                                 contact_height=body.foot_contact_heights())
         com = center_of_mass(body.posed_mass_points(posed), body.mass_point_masses.reshape(-1)).numpy()
     joints = posed.joints.numpy()
+    vertices = posed.vertices.numpy()
     feet = joints[:, list(FOOT_JOINTS)]
     low = feet[..., 2] < body.foot_contact_heights().numpy()
     contact = low[1:] & low[:-1]
     speed = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * motion.fps
     slowest = np.where(contact, speed, np.inf).min(-1)[contact.any(-1)]
+    touching = vertices[..., 2] < CONTACT_HEIGHT
+    touching = touching[1:] & touching[:-1]
+    vertex_speed = np.linalg.norm(np.diff(vertices[..., :2], axis=0), axis=-1) * motion.fps
+    stillest = np.where(touching, vertex_speed, np.inf).min(-1)[touching.any(-1)]
     accel = (com[2:] - 2.0 * com[1:-1] + com[:-2]) * motion.fps**2
     load = GRAVITY + accel[:, 2]
     friction = np.where(load > GRAVITY / FRICTION_CAP,
@@ -192,12 +261,25 @@ def kinematic_figures(motion, body) -> dict[str, float]:
         "penetrate_cm": evidence.summary()["penetrate_cm"],
         "ground_gap_cm": 100.0 * _percentile(evidence.lowest, GROUND_GAP_PERCENTILE),
         "foot_slide_cm_s": 100.0 * _median(slowest),
+        "contact_slide_cm_s": 100.0 * _percentile(stillest, CONTACT_SLIDE_PERCENTILE),
+        "floor_pull_m_s": floor_pull(com[:, 2], motion.fps),
         "friction_p90": _percentile(friction, FRICTION_PERCENTILE),
         "zmp_outside_pct": 100.0 * float((~evidence.stable[zmp_frames]).mean()) if zmp_frames.any() else float("nan"),
         "zmp_distance_cm": 100.0 * _median(evidence.bos_distance[zmp_frames]),
         "root_jump_cm": 100.0 * float(np.linalg.norm(root[1:-1] - (root[:-2] + root[2:]) / 2.0, axis=-1).max()),
         "joint_jitter_deg": math.degrees(float(np.median(geodesic_angle(mid, rot[1:-1]).mean(-1)))),
     }
+
+
+def floor_pull(height: np.ndarray, fps: float, window_s: float = FLOOR_PULL_WINDOW_S) -> float:
+    """``floor_pull_m_s`` (module docstring) of a CoM height track (T,) [m] at ``fps``: the largest
+    ``-(v_z(t + W) - v_z(t)) - g W`` over windows of ``window_s`` (at least one frame), at least 0;
+    NaN when the clip is shorter than one window."""
+    w = max(1, round(window_s * fps))
+    vz = np.diff(height) * fps
+    if vz.size <= w:
+        return float("nan")
+    return max(0.0, float((vz[:-w] - vz[w:]).max()) - GRAVITY * w / fps)
 
 
 def simulated_figures(motion, body) -> dict[str, float]:
@@ -213,9 +295,58 @@ def simulated_figures(motion, body) -> dict[str, float]:
     }
 
 
+def default_projector(samples: int | None = None, backend: str = "mujoco") -> Projector:
+    """The projection of the ``projected`` figures: ``ProjectionConfig`` defaults (``samples``
+    rollouts per round if given), unassisted tracking with the inverse-dynamics feed-forward (as
+    ``humos-sim project``), on ``backend`` (the CPU's ``mujoco.rollout`` by default)."""
+    config = ProjectionConfig() if samples is None else ProjectionConfig(samples=samples)
+    return Projector(config, TrackConfig(feedforward=True), backend)
+
+
+def cut(motion, max_seconds: float | None):
+    """The motion's first ``max_seconds`` (whole frames; at least 3 frames); None: unchanged."""
+    if max_seconds is None:
+        return motion
+    if not (math.isfinite(max_seconds) and max_seconds > 0):
+        raise InputError(f"max_seconds: expected a positive number of seconds, got {max_seconds!r}")
+    frames = max(3, int(max_seconds * motion.fps + 1e-6) + 1)
+    return motion.replace(root_translation=motion.root_translation[:frames], rotations=motion.rotations[:frames])
+
+
+def projected_figures_many(items: Sequence[tuple], projector: Projector | None = None,
+                           max_seconds: float | None = PROJECTION_MAX_SECONDS) -> list[dict[str, float]]:
+    """The projected figures (module docstring) of many ``(motion, body)`` items, searched together
+    in lock-step by one ``Projector.project`` call (every round's samples of all items in one
+    backend call: what a GPU backend needs to be busy). Each motion is cut to ``max_seconds``."""
+    projector = projector or default_projector()
+    cuts = [cut(motion, max_seconds) for motion, _ in items]
+    results = projector.project([(m, body.identity) for m, (_, body) in zip(cuts, items)])
+    out = []
+    for motion, result in zip(cuts, results):
+        metrics, fix = result.track.metrics, result.correction
+        fall = metrics.time_to_fall_s
+        out.append({
+            "proj_upright_fraction": 1.0 if metrics.success or fall is None else min(1.0, fall / motion.duration),
+            "proj_root_dev_cm": 100.0 * _nanmean(fix["root_deviation_m"]),
+            "proj_hinge_dev_deg": math.degrees(_nanmean(fix["hinge_deviation_rad"])),
+        })
+    return out
+
+
+def _nanmean(values: np.ndarray) -> float:
+    values = np.asarray(values, dtype=np.float64)
+    return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+
+
+def projected_figures(motion, body) -> dict[str, float]:
+    """The projected figures of one item (``projected_figures_many`` with the default projector)."""
+    return projected_figures_many([(motion, body)])[0]
+
+
 SOURCES: dict[str, Callable[..., dict[str, float]]] = {
     "kinematic": kinematic_figures,
     "simulated": simulated_figures,
+    "projected": projected_figures,
 }
 
 
@@ -241,9 +372,11 @@ def threshold(criterion: Criterion, clean: Sequence[float], quantile: float = CA
 
 
 def calibrate(clean_rows: Sequence[dict], data: str, quantile: float = CALIBRATION_QUANTILE,
-              margin: float = CALIBRATION_MARGIN) -> dict:
+              margin: float = CALIBRATION_MARGIN, projection: dict | None = None) -> dict:
     """A calibration (the JSON of ``eval/calibration.json``) from clean figure rows: every
-    criterion with at least one finite clean value gets a threshold."""
+    criterion with at least one finite clean value gets a threshold. ``projection``: the settings
+    the projected figures were computed with (``{"samples": N, "max_seconds": S}``), stored with
+    them so ``check --project`` projects as calibrated."""
     thresholds = {}
     for c in CRITERIA:
         values = [row[c.figure] for row in clean_rows if c.figure in row]
@@ -254,10 +387,13 @@ def calibrate(clean_rows: Sequence[dict], data: str, quantile: float = CALIBRATI
             "threshold": threshold(c, finite, quantile, margin), "clean_items": len(finite),
             "clean_median": float(np.median(finite)), "clean_min": float(min(finite)), "clean_max": float(max(finite)),
         }
-    return {
+    out = {
         "version": CALIBRATION_VERSION, "date": datetime.date.today().isoformat(), "data": data,
         "quantile": quantile, "margin": margin, "thresholds": thresholds,
     }
+    if projection is not None and any(CRITERION[f].source == "projected" for f in thresholds):
+        out["projection"] = dict(projection)
+    return out
 
 
 def default_calibration_path() -> Path:
@@ -298,8 +434,8 @@ class Check:
         c = self.criterion
         if self.passed is None:
             return f"{c.figure}: undefined for this motion (not judged)"
-        scale = 100.0 if c.figure == "sim_fall_fraction" else 1.0
-        unit = "%" if c.figure == "sim_fall_fraction" else (f" {c.unit}" if c.unit else "")
+        scale = 100.0 if c.figure in FRACTION_FIGURES else 1.0
+        unit = "%" if c.figure in FRACTION_FIGURES else (f" {c.unit}" if c.unit else "")
         word = "limit" if c.direction == "max" else "at least"
         value = round(self.value * scale, 1) + 0.0  # + 0.0: no "-0.0"
         return f"{c.what} {value:.1f}{unit}, {word} {self.threshold * scale:.1f}"
@@ -346,6 +482,20 @@ def judge(values: dict[str, float], thresholds: dict[str, float]) -> Verdict:
 
 def calibrated_thresholds(calibration: dict) -> dict[str, float]:
     return {k: float(v["threshold"]) for k, v in calibration["thresholds"].items()}
+
+
+@functools.cache
+def _shipped_thresholds() -> dict[str, float]:
+    return calibrated_thresholds(load_calibration())
+
+
+def kinematic_verdict(motion, body, thresholds: dict[str, float] | None = None) -> dict[str, object]:
+    """The verdict of the kinematic criteria (default thresholds: the shipped calibration) as row
+    fields: ``verdict_plausible`` (bool) and ``verdict_failed`` (the failing criteria, comma-separated,
+    "" when plausible). What ``eval.runner`` adds to every item for the report's verdict table."""
+    verdict = judge(kinematic_figures(motion, body), _shipped_thresholds() if thresholds is None else thresholds)
+    return {"verdict_plausible": verdict.plausible,
+            "verdict_failed": ",".join(c.criterion.figure for c in verdict.failures)}
 
 
 # ---- the clean data --------------------------------------------------------------------------

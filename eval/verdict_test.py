@@ -14,13 +14,21 @@ from eval.verdict import (
     calibrate,
     calibrated_thresholds,
     clean_motions,
+    cut,
+    floor_pull,
     judge,
     kinematic_figures,
+    kinematic_verdict,
     load_calibration,
+    projected_figures_many,
     save_calibration,
     threshold,
 )
+from humos_sim.constants import GRAVITY
 from humos_sim.errors import InputError
+from tracking.controller import TrackConfig
+from tracking.projection import Projector
+from tracking.projection_config import ProjectionConfig
 
 
 def test_threshold_is_the_widened_quantile_and_never_below_the_floor():
@@ -62,6 +70,9 @@ def test_calibration_round_trip_and_bad_files(tmp_path):
     rows = [{"penetrate_cm": 0.0, "ground_gap_cm": 0.1 * i, "root_jump_cm": float("nan")} for i in range(20)]
     cal = calibrate(rows, "synthetic")
     assert set(cal["thresholds"]) == {"penetrate_cm", "ground_gap_cm"}  # no finite root_jump value
+    assert "projection" not in calibrate(rows, "synthetic", projection={"samples": 32})  # no projected figure
+    projected = calibrate([{**r, "proj_root_dev_cm": 1.0} for r in rows], "synthetic", projection={"samples": 32})
+    assert projected["projection"] == {"samples": 32} and "proj_root_dev_cm" in projected["thresholds"]
     path = save_calibration(cal, tmp_path / "cal.json")
     assert load_calibration(path) == cal
     (tmp_path / "bad.json").write_text("{")
@@ -92,7 +103,76 @@ def test_clean_walk_passes_and_gross_corruptions_fail_for_their_reason(planted_w
     thresholds = calibrated_thresholds(load_calibration())
     assert judge(kinematic_figures(motion, body), thresholds).plausible
     for spec, figure in (("float:0.2", "ground_gap_cm"), ("sink:0.1", "penetrate_cm"),
-                         ("teleport:1", "root_jump_cm"), ("skate:1", "foot_slide_cm_s")):
+                         ("teleport:1", "root_jump_cm"), ("skate:1", "contact_slide_cm_s")):
         verdict = judge(kinematic_figures(parse_corruption(spec).apply(motion), body), thresholds)
         assert not verdict.plausible, spec
         assert figure in {c.criterion.figure for c in verdict.failures}, spec
+
+
+def test_contact_slide_reads_zero_on_planted_feet_and_the_drift_of_a_skate(planted_walk):
+    """Planted feet hold a contact point still (0 cm/s); skate:V moves every contact point by V, so
+    the stillest one reads about V (less where the clean foot rolls against the drift)."""
+    motion, body = planted_walk
+    clean = kinematic_figures(motion, body)["contact_slide_cm_s"]
+    assert clean < 0.5
+    for spec, low, high in (("skate:0.1", 5.0, 10.5), ("skate:0.3", 15.0, 30.5)):
+        assert low < kinematic_figures(parse_corruption(spec).apply(motion), body)["contact_slide_cm_s"] < high, spec
+    floated = kinematic_figures(parse_corruption("float:0.1").apply(motion), body)
+    assert math.isnan(floated["contact_slide_cm_s"])  # no vertex near the floor: undefined, not judged
+
+
+def test_floor_pull_is_the_excess_of_a_fall_over_free_fall():
+    """A CoM falling at c g over a window W loses c g W of vertical velocity; the floor can take
+    g W of it (free fall): the figure is (c - 1) g W, and 0 for c <= 1 (second differences of a
+    parabola are exact)."""
+    fps, t = 20.0, np.arange(30) / 20.0
+    for c in (0.5, 1.0, 4.0):
+        height = 1.0 - c * GRAVITY * t**2 / 2.0
+        expected = max(0.0, (c - 1.0) * GRAVITY * 0.2)
+        assert floor_pull(height, fps, window_s=0.2) == pytest.approx(expected, abs=1e-9), c
+    assert math.isnan(floor_pull(np.zeros(4), fps, window_s=0.2))  # shorter than one window
+
+
+def test_floor_pull_flags_a_sped_up_jump(planted_jump):
+    """speed:2 makes the jump's flight fall at 4 g: the floor would have to pull by metres per second."""
+    motion, body = planted_jump
+    assert kinematic_figures(motion, body)["floor_pull_m_s"] < CRITERION["floor_pull_m_s"].floor
+    assert kinematic_figures(parse_corruption("speed:2").apply(motion), body)["floor_pull_m_s"] > 2.0
+
+
+@pytest.fixture(scope="module")
+def planted_jump():
+    (_, _, motion, body), = clean_motions(("jump",), ("source",))
+    return motion, body
+
+
+def test_kinematic_verdict_row_fields(planted_walk):
+    motion, body = planted_walk
+    assert kinematic_verdict(motion, body) == {"verdict_plausible": True, "verdict_failed": ""}
+    sunk = kinematic_verdict(parse_corruption("sink:0.1").apply(motion), body)
+    assert sunk["verdict_plausible"] is False and "penetrate_cm" in sunk["verdict_failed"].split(",")
+
+
+def test_projected_figures_of_many_items_in_one_search(planted_walk):
+    """One lock-step search of a clean and a skating walk (a small search: 16 samples x 2 rounds, 1 s):
+    the projected feet hold by friction, so the skating root needs a larger correction (measured:
+    clean 3.5 cm, skate:1 8.3 cm root; 4.0 and 8.6 deg hinge)."""
+    motion, body = planted_walk
+    projector = Projector(ProjectionConfig(samples=16, iterations=2), TrackConfig(feedforward=True), "mujoco")
+    clean, skate = projected_figures_many([(motion, body), (parse_corruption("skate:1").apply(motion), body)],
+                                          projector, max_seconds=1.0)
+    assert set(clean) == {c.figure for c in CRITERIA if c.source == "projected"}
+    assert 0.0 <= clean["proj_upright_fraction"] <= 1.0
+    assert skate["proj_root_dev_cm"] > clean["proj_root_dev_cm"] + 2.0
+    assert skate["proj_hinge_dev_deg"] > clean["proj_hinge_dev_deg"] + 2.0
+
+
+def test_cut_keeps_the_first_seconds_and_refuses_a_bad_length(planted_walk):
+    motion, _ = planted_walk
+    short = cut(motion, 0.5)
+    assert short.num_frames == int(0.5 * motion.fps) + 1
+    assert np.array_equal(short.root_translation, motion.root_translation[:short.num_frames])
+    assert cut(motion, None) is motion
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(InputError, match="max_seconds: expected a positive number"):
+            cut(motion, bad)

@@ -1,15 +1,18 @@
 """``humos-sim check``: is a motion physically plausible for a body? A verdict with its reasons.
 
-``check MOTION... --identity ID [--json] [--no-sim] [--plant] [--calibration PATH]`` judges each
+``check MOTION... --identity ID [--json] [--no-sim] [--project] [--plant] [--calibration PATH]`` judges each
 MOTION (anything ``humos_sim.data.load_motion`` accepts), resampled to 20 fps, on the identity's
 body against the calibrated criteria of ``eval.verdict`` (thresholds: ``eval/calibration.json``):
 plausible when every criterion passes, else the reasons ("feet float 4.1 cm above the floor,
 limit 0.6"). ``--no-sim`` skips the simulated criteria (PD tracking in MuJoCo), which the shipped
-calibration may not cover. ``--plant`` first fits the motion to the body's feet
+calibration may not cover. ``--project`` adds the physics projection's criteria
+(``tracking.projection``: searched unassisted tracking on the CPU, tens of seconds per second of
+motion; the motions are searched together and cut to their first ``--project-max-seconds``, as
+calibrated). ``--plant`` first fits the motion to the body's feet
 (``humos_sim.data.contact.plant_feet``), as the calibration's clean data were: use it for mocap
 retargeted from another skeleton, not for a generator's output, whose contacts are under test.
 
-``check --calibrate [--calibration PATH] [--no-sim]`` re-calibrates on the clean data
+``check --calibrate [--calibration PATH] [--no-sim] [--project]`` re-calibrates on the clean data
 (``eval.verdict.clean_motions``) and writes the calibration (default: the packaged file).
 The JSON output is documented in docs/CONTRACTS.md. Exit status: 0 when every motion is
 plausible, 1 when one is not, 2 for bad input.
@@ -25,6 +28,10 @@ def add_arguments(parser) -> None:
     add_identity_argument(parser, required=False)
     parser.add_argument("--json", action="store_true", help="print the verdicts as JSON")
     parser.add_argument("--no-sim", action="store_true", help="kinematic criteria only (no MuJoCo tracking)")
+    parser.add_argument("--project", action="store_true",
+                        help="add the physics projection's criteria (searched unassisted tracking; slow on CPU)")
+    parser.add_argument("--project-max-seconds", type=float, default=None, metavar="S",
+                        help="cut each motion to its first S seconds for the projection (default 2, as calibrated)")
     parser.add_argument("--plant", action="store_true",
                         help="fit the motion to the body's feet first (ground per clip, planted feet on the floor)")
     parser.add_argument("--calibration", default=None, metavar="PATH",
@@ -33,22 +40,59 @@ def add_arguments(parser) -> None:
                         help="re-calibrate the thresholds on the clean data and write --calibration")
 
 
+def _sources(args, available) -> list[str]:
+    """The sources to compute: ``available`` ones, less ``simulated`` with --no-sim, ``projected``
+    only with --project."""
+    return [s for s in dict.fromkeys(available) if not (args.no_sim and s == "simulated")
+            and (s != "projected" or args.project)]
+
+
+def _projection_seconds(args, calibrated: dict | None = None) -> float:
+    """--project-max-seconds, else the calibration's, else ``PROJECTION_MAX_SECONDS``."""
+    from eval.verdict import PROJECTION_MAX_SECONDS  # noqa: PLC0415
+    from humos_sim.errors import InputError  # noqa: PLC0415
+
+    seconds = args.project_max_seconds
+    if seconds is None:
+        seconds = (calibrated or {}).get("max_seconds", PROJECTION_MAX_SECONDS)
+    if not seconds > 0:
+        raise InputError(f"--project-max-seconds: expected a positive number of seconds, got {seconds:g}")
+    return float(seconds)
+
+
+def _figures(items, sources, args, calibrated: dict | None = None) -> list[dict]:
+    """The figures of every (motion, body) item; the projected ones searched together, with the
+    calibration's projection settings (``calibrated``: its ``projection`` entry)."""
+    from eval.verdict import default_projector, figures, projected_figures_many  # noqa: PLC0415
+
+    rows = [figures(motion, body, [s for s in sources if s != "projected"]) for motion, body in items]
+    if "projected" in sources:
+        projector = default_projector((calibrated or {}).get("samples"))
+        projected = projected_figures_many(items, projector, _projection_seconds(args, calibrated))
+        for row, extra in zip(rows, projected):
+            row.update(extra)
+    return rows
+
+
 def _calibrate(args) -> int:
     from eval.verdict import (  # noqa: PLC0415
         CALIBRATION_CLIPS,
         CALIBRATION_IDENTITIES,
+        SOURCES,
         calibrate,
         clean_motions,
         default_calibration_path,
-        figures,
         save_calibration,
     )
+    from tracking.projection_config import ProjectionConfig  # noqa: PLC0415
 
-    sources = ("kinematic",) if args.no_sim else ("kinematic", "simulated")
-    rows = [figures(motion, body, sources) for _, _, motion, body in clean_motions()]
+    items = [(motion, body) for _, _, motion, body in clean_motions()]
+    rows = _figures(items, _sources(args, SOURCES), args)
+    projection = {"samples": ProjectionConfig().samples, "max_seconds": _projection_seconds(args)}
     data = (f"clips {', '.join(CALIBRATION_CLIPS)} at 20 fps, feet planted (humos_sim.data.contact.plant_feet) on "
             f"{', '.join(CALIBRATION_IDENTITIES)} (source = each clip's fitted body); humos-sim check --calibrate")
-    path = save_calibration(calibrate(rows, data), args.calibration or default_calibration_path())
+    path = save_calibration(calibrate(rows, data, projection=projection),
+                            args.calibration or default_calibration_path())
     print(f"calibration of {len(rows)} clean items -> {path}")
     return 0
 
@@ -56,6 +100,8 @@ def _calibrate(args) -> int:
 def run(args) -> int:
     from humos_sim.errors import InputError  # noqa: PLC0415
 
+    if args.project:
+        _projection_seconds(args)  # a bad length fails before any work
     if args.calibrate:
         return _calibrate(args)
     if not args.motions:
@@ -65,7 +111,6 @@ def run(args) -> int:
     from eval.verdict import (  # noqa: PLC0415
         CRITERIA,
         calibrated_thresholds,
-        figures,
         judge,
         load_calibration,
     )
@@ -77,16 +122,20 @@ def run(args) -> int:
 
     calibration = load_calibration(args.calibration)
     thresholds = calibrated_thresholds(calibration)
-    sources = [s for s in dict.fromkeys(c.source for c in CRITERIA if c.figure in thresholds)
-               if not (args.no_sim and s == "simulated")]
+    sources = _sources(args, [c.source for c in CRITERIA if c.figure in thresholds])
+    if args.project and "projected" not in sources:
+        raise InputError("--project: the calibration has no projected thresholds (calibrate with "
+                         "benchmarks/plausibility.py --proj-clips ... --write-calibration PATH)")
     identity = Identity.parse(args.identity)
     body = load_body(identity)
-    results = []
+    motions = []
     for spec in args.motions:
         motion = resample(load_motion(spec), LEARNING_FPS)
-        if args.plant:
-            motion = plant_feet(motion, body)
-        verdict = judge(figures(motion, body, sources), thresholds)
+        motions.append(plant_feet(motion, body) if args.plant else motion)
+    results = []
+    values_all = _figures([(m, body) for m in motions], sources, args, calibration.get("projection"))
+    for spec, motion, values in zip(args.motions, motions, values_all):
+        verdict = judge(values, thresholds)
         results.append({"motion": spec, "name": motion.name, "frames": motion.num_frames, "fps": motion.fps,
                         **verdict.to_dict()})
     uncalibrated = [c.figure for c in CRITERIA if c.figure not in thresholds]

@@ -66,7 +66,21 @@ def test_check_text_output_names_value_threshold_and_verdict(capsys):
     (["--identity", "adult-male"], "expected at least one motion"),
     (["deepmimic:walk"], "--identity"),
     (["deepmimic:walk", "--identity", "adult-male", "--calibration", "missing.json"], "does not exist"),
+    (["deepmimic:walk", "--identity", "adult-male", "--project", "--project-max-seconds", "0"],
+     "--project-max-seconds: expected a positive number of seconds, got 0"),
 ])
 def test_bad_input_is_a_clear_error(capsys, argv, message):
     assert cli.main(["check", *argv, "--no-sim"]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_project_needs_a_calibration_with_projected_thresholds(tmp_path, capsys):
+    from eval.verdict import load_calibration, save_calibration  # noqa: PLC0415
+
+    cal = load_calibration()
+    cal["thresholds"] = {k: v for k, v in cal["thresholds"].items() if not k.startswith("proj_")}
+    save_calibration(cal, tmp_path / "kinematic.json")
+    argv = ["check", "deepmimic:walk", "--identity", "adult-male", "--no-sim", "--project",
+            "--calibration", str(tmp_path / "kinematic.json")]
+    assert cli.main(argv) == 2
+    assert "--project: the calibration has no projected thresholds" in capsys.readouterr().err
