@@ -28,6 +28,7 @@ from tqdm import tqdm
 from eval.crosscheck import crosscheck, simulate
 from eval.metrics import motion_metrics
 from eval.tables import write_tables
+from eval.verdict import kinematic_verdict
 from humos_sim import options
 from humos_sim.body import Body, Identity, load_body
 from humos_sim.constants import LEARNING_FPS
@@ -200,6 +201,7 @@ def simulation_metrics(body: Body, motion: Motion, config: EvalConfig) -> tuple[
 
 def evaluate_item(body: Body, motion: Motion, config: EvalConfig) -> dict[str, object]:
     row: dict[str, object] = dict(kinematic_metrics(body, motion))
+    row.update(kinematic_verdict(motion, body))  # the report's verdict table (eval.tables.verdict_table)
     sim = None
     if config.simulate:
         sim_row, sim = simulation_metrics(body, motion, config)

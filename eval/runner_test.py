@@ -143,4 +143,6 @@ def test_planted_methods_are_the_motion_with_its_feet_planted_on_the_body(tmp_pa
         direct = runner.kinematic_metrics(body, plant_feet(motion, body))
         assert all(rows[method][k] == pytest.approx(direct[k]) for k in METRIC_KEYS), method
         assert rows[method]["penetrate_cm"] == 0.0
+        assert rows[method]["verdict_plausible"] is True and rows[method]["verdict_failed"] == "", method
     assert rows["source"]["penetrate_cm"] > 1.0
+    assert rows["source"]["verdict_plausible"] is False and "penetrate_cm" in rows["source"]["verdict_failed"]

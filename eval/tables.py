@@ -87,6 +87,29 @@ def simulation_title(rows: list[dict]) -> str:
     return f"Simulation (MuJoCo PD tracking; vertical assist time constant {', '.join(f'{t:g}' for t in soft)} s)"
 
 
+def verdict_table(rows: list[dict], order: Sequence[str] = ()) -> str:
+    """Plausibility verdict per (method, identity) of the ok rows with one (``verdict_plausible``,
+    ``verdict_failed``: ``eval.verdict.kinematic_verdict``): items, plausible share and the most
+    frequent failing criterion with its count (methods in ``order`` first)."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    rank = {name: i for i, name in enumerate(order)}
+    for r in rows:
+        if r.get("status") == "ok" and "verdict_plausible" in r:
+            groups.setdefault((r["method"], r["identity"]), []).append(r)
+    lines = ["### Plausibility verdict (kinematic criteria, shipped calibration; docs/plausibility.md)", "",
+             "| method | identity | items | plausible (%) | most frequent failure |", "|---|---|---:|---:|---|"]
+    for (method, identity), rs in sorted(groups.items(), key=lambda kv: (rank.get(kv[0][0], len(rank)), kv[0])):
+        failures: dict[str, int] = {}
+        for r in rs:
+            for name in filter(None, str(r.get("verdict_failed") or "").split(",")):
+                failures[name] = failures.get(name, 0) + 1
+        top = min(failures.items(), key=lambda kv: (-kv[1], kv[0])) if failures else None
+        share = 100.0 * sum(bool(r["verdict_plausible"]) for r in rs) / len(rs)
+        lines.append(f"| {method_label(method)} | {identity} | {len(rs)} | {share:.1f} | "
+                     + ("–" if top is None else f"{top[0]} ({top[1]})") + " |")
+    return "\n".join(lines) + "\n"
+
+
 def build_tables(rows: list[dict], order: Sequence[str] = ()) -> dict[str, str]:
     """The markdown tables, one row per method (those in ``order`` first, in that order)."""
     def means(keys):
@@ -102,6 +125,8 @@ def build_tables(rows: list[dict], order: Sequence[str] = ()) -> dict[str, str]:
         tables["sim"] = markdown_table(simulation_title(rows), means([c[0] for c in SIM_COLUMNS]), SIM_COLUMNS)
     tables["crosscheck"] = markdown_table("Cross-check: analytic ZMP vs inverse dynamics vs simulator",
                                           means([c[0] for c in CROSSCHECK_COLUMNS]), CROSSCHECK_COLUMNS)
+    if any("verdict_plausible" in r for r in rows):
+        tables["verdict"] = verdict_table(rows, order)
     failed = [r for r in rows if r.get("status") != "ok"]
     if failed:
         tables["failures"] = "### Failed items\n\n" + "\n".join(

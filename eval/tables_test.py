@@ -2,7 +2,7 @@
 
 import json
 
-from eval.tables import build_tables, group_means, write_tables
+from eval.tables import build_tables, group_means, verdict_table, write_tables
 
 
 def _row(method, motion, float_cm, status="ok"):
@@ -29,3 +29,17 @@ def test_rows_follow_the_requested_method_order(tmp_path):
     write_tables(ROWS, tmp_path, order=order)
     assert list(json.loads((tmp_path / "summary.json").read_text())["by_method"]) == ["simple", "simple-g", "humos"]
     assert list(group_means(ROWS, ["float_cm"])) == ["simple-g", "simple", "humos"]  # no order: as first seen
+
+
+def test_verdict_table_counts_plausible_items_and_the_most_frequent_failure():
+    rows = [{"method": "simple", "identity": "tall-male", "status": "ok", "verdict_plausible": p, "verdict_failed": f}
+            for p, f in ((True, ""), (False, "penetrate_cm,contact_slide_cm_s"), (False, "penetrate_cm"),
+                         (True, ""))]
+    rows += [{"method": "humos", "identity": "tall-male", "status": "ok", "verdict_plausible": True,
+              "verdict_failed": ""},
+             {"key": "x", "method": "humos", "identity": "tall-male", "status": "failed"}]
+    table = verdict_table(rows, order=("humos", "simple"))
+    lines = [[c.strip() for c in line.split("|")[1:-1]] for line in table.splitlines() if line.startswith("| ")]
+    assert lines[1:] == [["humos", "tall-male", "1", "100.0", "–"],
+                         ["simple", "tall-male", "4", "50.0", "penetrate_cm (2)"]]
+    assert "verdict" in build_tables(rows) and "verdict" not in build_tables(ROWS)
