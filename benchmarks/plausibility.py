@@ -283,10 +283,11 @@ def _plots(rows, criteria, docs: Path) -> None:
     fig, axes = plt.subplots(2, 4, figsize=(16, 8))
     for ax, name in zip(axes.flat, names):
         spec = severities(name)[1].spec
-        for c in criteria:
+        for i, c in enumerate(criteria):  # one colour per criterion, one line style per source
             sub = [r for r in rows if c.figure in r]
             fpr, tpr = roc_points(_values(sub, CLEAN, c.figure), _values(sub, spec, c.figure), c.direction)
-            ax.plot(fpr, tpr, label=c.figure)
+            style = {"kinematic": "-", "simulated": "--"}.get(c.source, ":")
+            ax.plot(fpr, tpr, style, color=plt.get_cmap("tab20")(i % 20), label=f"{c.figure} ({c.source})")
         ax.plot([0, 1], [0, 1], "k:", lw=0.8)
         ax.set_title(spec)
         ax.set_xlabel("false-positive rate (clean)")

@@ -152,7 +152,7 @@ def run(args) -> int:
         print(f"{r['motion']} on {identity.label}: {word}")
         for c in r["criteria"]:
             mark = {True: "pass", False: "FAIL", None: "n/a "}[c["passed"]] if c["judged"] else "info"
-            print(f"  [{mark}] {c['criterion']:18s} {c['reason']}")
+            print(f"  [{mark}] {c['criterion']:21s} {c['reason']}")
     print("(info: reported with its calibrated limit, not judged; n/a: undefined for the motion)")
     if uncalibrated:
         print(f"(not calibrated, not judged: {', '.join(uncalibrated)})")
