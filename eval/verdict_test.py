@@ -92,10 +92,15 @@ def test_shipped_calibration_covers_every_kinematic_criterion():
     assert all(math.isfinite(t["threshold"]) for t in cal["thresholds"].values())
 
 
+def _planted(clip):
+    """(motion, body): the clean clip planted on its fitted body."""
+    (_, _, motion, body), = clean_motions((clip,), ("source",))
+    return motion, body
+
+
 @pytest.fixture(scope="module")
 def planted_walk():
-    (_, _, motion, body), = clean_motions(("walk",), ("source",))
-    return motion, body
+    return _planted("walk")
 
 
 def test_clean_walk_passes_and_gross_corruptions_fail_for_their_reason(planted_walk):
@@ -142,8 +147,7 @@ def test_floor_pull_flags_a_sped_up_jump(planted_jump):
 
 @pytest.fixture(scope="module")
 def planted_jump():
-    (_, _, motion, body), = clean_motions(("jump",), ("source",))
-    return motion, body
+    return _planted("jump")
 
 
 def test_kinematic_verdict_row_fields(planted_walk):

@@ -31,7 +31,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--project", action="store_true",
                         help="add the physics projection's criteria (searched unassisted tracking; slow on CPU)")
     parser.add_argument("--project-max-seconds", type=float, default=None, metavar="S",
-                        help="cut each motion to its first S seconds for the projection (default 2, as calibrated)")
+                        help="projection: cut each motion to its first S s (default: the calibration's, else 2)")
     parser.add_argument("--plant", action="store_true",
                         help="fit the motion to the body's feet first (ground per clip, planted feet on the floor)")
     parser.add_argument("--calibration", default=None, metavar="PATH",
