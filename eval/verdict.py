@@ -492,7 +492,10 @@ def _shipped_thresholds() -> dict[str, float]:
 def kinematic_verdict(motion, body, thresholds: dict[str, float] | None = None) -> dict[str, object]:
     """The verdict of the kinematic criteria (default thresholds: the shipped calibration) as row
     fields: ``verdict_plausible`` (bool) and ``verdict_failed`` (the failing criteria, comma-separated,
-    "" when plausible). What ``eval.runner`` adds to every item for the report's verdict table."""
+    "" when plausible). What ``eval.runner`` adds to every item for the report's verdict table;
+    empty for a motion too short to judge (< 3 frames), so that it does not fail the item."""
+    if motion.num_frames < 3:
+        return {}
     verdict = judge(kinematic_figures(motion, body), _shipped_thresholds() if thresholds is None else thresholds)
     return {"verdict_plausible": verdict.plausible,
             "verdict_failed": ",".join(c.criterion.figure for c in verdict.failures)}

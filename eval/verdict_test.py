@@ -155,6 +155,8 @@ def test_kinematic_verdict_row_fields(planted_walk):
     assert kinematic_verdict(motion, body) == {"verdict_plausible": True, "verdict_failed": ""}
     sunk = kinematic_verdict(parse_corruption("sink:0.1").apply(motion), body)
     assert sunk["verdict_plausible"] is False and "penetrate_cm" in sunk["verdict_failed"].split(",")
+    two = motion.replace(root_translation=motion.root_translation[:2], rotations=motion.rotations[:2])
+    assert kinematic_verdict(two, body) == {}  # too short to judge: no fields, the item is not failed
 
 
 def test_projected_figures_of_many_items_in_one_search(planted_walk):
