@@ -109,8 +109,9 @@ CALIBRATION_VERSION = 1
 # Ours: a threshold at the 99th percentile of the clean figures plus a 25 % margin. With less, a
 # clip livelier than all the others (the spin kick's joints move 2.94 deg per frame off their
 # path, the next clip's 2.54) reads implausible when it is left out of the calibration:
-# leave-one-clip-out the verdict flags 8.6 % of the clean items with a 10 % margin, 1.4 % with
-# 25 % or 50 %, with the same detection rates but for speed (docs/plausibility.md).
+# leave-one-clip-out the verdict flags 7.1 % of the clean items with a 10 % margin, none with
+# 25 % or 50 %, with the same detection rates but for speed:2 (57 % with 25 %, 50 % with 50 %;
+# docs/plausibility.md).
 CALIBRATION_QUANTILE = 0.99
 CALIBRATION_MARGIN = 0.25
 GROUND_GAP_PERCENTILE = 10.0  # ours: the body's lowest 10 % of frames (flights are rarer in the clips)
