@@ -6,7 +6,9 @@ body; ``simple-g`` then grounds the sequence on the target body (lowest vertex o
 source motion unchanged on its own source body (the target identity is ignored), i.e. what the
 metrics say of the captured motion itself. Every item gets the five
 kinematic metrics, the cross-check statistics and, when ``simulate`` is on, the simulation
-metrics (assisted and unassisted PD tracking).
+metrics (assisted and unassisted PD tracking) and, when ``project`` is on, the physics projection
+(``tracking.projection``: projected success, MPJPE, correction, the realised motion's kinematic
+metrics; ``proj_*``).
 
 Resumable: every finished item is appended as one JSON line (flushed and fsynced) to
 ``items[.shardK].jsonl`` under the output folder; a re-run skips the items found there, so
@@ -22,6 +24,7 @@ import json
 import os
 import traceback
 from pathlib import Path
+from typing import Literal
 
 from tqdm import tqdm
 
@@ -37,6 +40,9 @@ from humos_sim.data.preprocess import ground, resample
 from humos_sim.errors import InputError
 from humos_sim.model.inference import default_model_file, load_model, retarget
 from tracking import TrackConfig, TrackResult
+from tracking.projection import Projector
+from tracking.projection_config import ProjectionConfig
+from tracking.projection_result import realised_motion
 
 BASELINES = ("simple", "simple-g", "source", "simple-p", "source-p")
 SOURCE_METHODS = ("source", "source-p")  # evaluated on the source body, whatever the target
@@ -66,6 +72,16 @@ class EvalConfig:
     the floor rather than the assist carry the weight where the reference's feet float."""
     shard: tuple[int, int] = (0, 1)
     """(index, count): this process evaluates the items with position % count == index."""
+    project: bool = False
+    """Also project every item (``tracking.projection``: the controls this body needs to perform
+    the motion unassisted, searched) and add the projected success, MPJPE, correction and the five
+    kinematic metrics of the realised motion (``proj_*`` columns; docs/projection.md)."""
+    projection: ProjectionConfig = ProjectionConfig()
+    """The projection's search (``--set projection.samples=128``); tracking as ``project``'s:
+    unassisted, with the inverse-dynamics feed-forward."""
+    backend: Literal["auto", "mujoco", "warp"] = "mujoco"
+    """Backend of the projection's rollouts (``tracking.backend``; the CPU by default, as the PD
+    tracking: evaluation figures do not depend on the host's GPU unless asked)."""
 
     def validate(self, prefix: str = "") -> EvalConfig:
         options.check_types(self, prefix)
@@ -84,6 +100,7 @@ class EvalConfig:
             raise options.bad_value(options.path(prefix, "track.assist"), "True (every item is tracked with and "
                                     "without the assist; this is the assisted run)", self.track.assist)
         self.track.validate(options.path(prefix, "track"))
+        self.projection.validate(options.path(prefix, "projection"))
         return self
 
     def unassisted(self) -> TrackConfig:
@@ -113,6 +130,8 @@ def config_digest(config: EvalConfig, method: str) -> str:
     changed = {k: v for k, v in track.items() if v != default[k] and k not in NOT_IN_RESULTS}
     if changed:  # none: the digests of runs made before tracking settings were part of them
         settings.append(changed)
+    if config.project:  # likewise: runs without the projection keep their digests
+        settings.append({"project": config.projection.to_dict(), "backend": config.backend})
     payload = json.dumps(settings)
     return hashlib.sha256(payload.encode()).hexdigest()[:12]
 
@@ -198,13 +217,48 @@ def simulation_metrics(body: Body, motion: Motion, config: EvalConfig) -> tuple[
     return row, results["sim_unassisted_"]
 
 
-def evaluate_item(body: Body, motion: Motion, config: EvalConfig) -> dict[str, object]:
+PROJECTION_KEYS = ("success", "time_to_fall_s", "mpjpe_mm", "mpjpe_root_relative_mm", "failure_reason")
+"""Track metrics of the projected (searched, unassisted) controls, as ``proj_<key>``."""
+
+
+def make_projector(config: EvalConfig) -> Projector:
+    """The projector of ``config.project``: unassisted tracking with the feed-forward (as
+    ``humos-sim project``), ``config.projection``'s search on ``config.backend``."""
+    return Projector(config.projection, TrackConfig(feedforward=True, nthread=config.track.nthread), config.backend)
+
+
+def projection_metrics(body: Body, motion: Motion, projector: Projector) -> dict[str, object]:
+    """The projection of ``motion`` onto ``body`` (``proj_*``): track's success, time to fall, MPJPE
+    and failure reason of the searched controls, the correction (``proj_hinge_deviation_deg``,
+    ``proj_root_deviation_mm``: mean |projected - reference| over the frames), the search's compute
+    (``proj_seconds_per_motion_second``, ``proj_physics_steps``) and the five kinematic metrics of
+    the realised motion in the simulation's frame, whose floor is at z = 0 (``proj_penetrate_cm``,
+    ...; absent when no frame of it is finite)."""
+    result = projector.project([(motion, body.identity)])[0]
+    metrics, item = result.track.metrics.to_dict(), result.item_dict()
+    row: dict[str, object] = {f"proj_{k}": metrics[k] for k in PROJECTION_KEYS}
+    row.update(proj_hinge_deviation_deg=item["hinge_deviation_deg_mean"],
+               proj_root_deviation_mm=item["root_deviation_mm_mean"],
+               proj_seconds_per_motion_second=item["seconds_per_motion_second"],
+               proj_physics_steps=item["physics_steps"])
+    realised = realised_motion(result.track, motion, ground_offset=0.0)  # the simulation's frame: floor at z = 0
+    if realised is not None:
+        row.update({f"proj_{k}": v for k, v in kinematic_metrics(body, realised).items()})
+    return row
+
+
+def evaluate_item(body: Body, motion: Motion, config: EvalConfig,
+                  projector: Projector | None = None) -> dict[str, object]:
+    """One item's row: the kinematic metrics, the simulation metrics (``config.simulate``), the
+    cross-check and, with a ``projector`` (``config.project``), the projection's ``proj_*``."""
     row: dict[str, object] = dict(kinematic_metrics(body, motion))
     sim = None
     if config.simulate:
         sim_row, sim = simulation_metrics(body, motion, config)
         row.update(sim_row)
     row.update(crosscheck_stats(body, motion, sim))
+    if projector is not None:
+        row.update(projection_metrics(body, motion, projector))
     return row
 
 
@@ -228,6 +282,7 @@ def run_evaluation(config: EvalConfig, out: str | Path, progress: bool = True) -
     retargeter = _Retargeter()
     for method in config.methods:  # a missing or broken checkpoint stops the run before any item
         retargeter.load(method)
+    projector = make_projector(config) if config.project else None
     motions, source_rows = {}, {}
     for motion_spec, identity_spec, method in tqdm(pending, desc="evaluate", disable=not progress):
         row = {"key": item_key(motion_spec, identity_spec, method, digests[method]), "motion": motion_spec,
@@ -246,12 +301,12 @@ def run_evaluation(config: EvalConfig, out: str | Path, progress: bool = True) -
                 if (motion_spec, method) not in source_rows:
                     body = load_body(motion.source_identity or source)
                     source_rows[motion_spec, method] = evaluate_item(
-                        body, retargeter(method, motion, motion.source_identity or source, body), config)
+                        body, retargeter(method, motion, motion.source_identity or source, body), config, projector)
                 row.update(source_rows[motion_spec, method])
             else:
                 body = load_body(identity)
                 retargeted = retargeter(method, motion, motion.source_identity or source, body)
-                row.update(evaluate_item(body, retargeted, config))
+                row.update(evaluate_item(body, retargeted, config, projector))
             row["status"], row["failure_reason"] = "ok", ""
         except (InputError, ValueError, RuntimeError, FloatingPointError) as exc:  # this item only
             row["status"] = "failed"

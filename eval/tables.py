@@ -1,5 +1,6 @@
 """Tables in HUMOS's format (Tab. 1 methods x five metrics, Tab. 3 ablations), a simulation
-table and a cross-check table, from the runner's rows; CSV, JSON summary and markdown."""
+table, a projection table (when the rows have one) and a cross-check table, from the runner's
+rows; CSV, JSON summary and markdown."""
 
 from __future__ import annotations
 
@@ -22,6 +23,12 @@ SIM_COLUMNS = [
     ("sim_assisted_mpjpe_mm", "MPJPE assisted (mm)"), ("sim_assisted_residual_force_pct_bw", "residual force (% BW)"),
     ("sim_assisted_floor_support_pct_bw", "floor support assisted (% BW)"),
 ]
+PROJECTION_COLUMNS = [  # eval.runner.projection_metrics (docs/projection.md)
+    ("proj_success", "success projected (%)"), ("proj_mpjpe_mm", "MPJPE projected (mm)"),
+    ("proj_hinge_deviation_deg", "hinge correction (deg)"), ("proj_root_deviation_mm", "root correction (mm)"),
+] + [("proj_" + key, head) for key, head, _ in KINEMATIC_COLUMNS]
+"""The projection's table: projected success, MPJPE, correction, and the five kinematic metrics
+of the realised motion."""
 CROSSCHECK_COLUMNS = [
     ("cc_zmp_vs_inverse_dynamics_mm_median", "‖A−B‖ median (mm)"),
     ("cc_vertex_zmp_vs_inverse_dynamics_mm_median", "‖A′−B‖ median (mm)"),
@@ -100,6 +107,10 @@ def build_tables(rows: list[dict], order: Sequence[str] = ()) -> dict[str, str]:
         tables["tab3"] = markdown_table("Tab. 3 — ablations", ablations, KINEMATIC_COLUMNS)
     if any("sim_unassisted_success" in r for r in rows):
         tables["sim"] = markdown_table(simulation_title(rows), means([c[0] for c in SIM_COLUMNS]), SIM_COLUMNS)
+    if any("proj_success" in r for r in rows):
+        tables["projection"] = markdown_table("Projection (unassisted, searched controls; the realised motion's "
+                                              "kinematic metrics)", means([c[0] for c in PROJECTION_COLUMNS]),
+                                              PROJECTION_COLUMNS)
     tables["crosscheck"] = markdown_table("Cross-check: analytic ZMP vs inverse dynamics vs simulator",
                                           means([c[0] for c in CROSSCHECK_COLUMNS]), CROSSCHECK_COLUMNS)
     failed = [r for r in rows if r.get("status") != "ok"]
@@ -121,10 +132,11 @@ def write_tables(rows: list[dict], out: str | Path, order: Sequence[str] = ()) -
     writer.writerows(rows)
     atomic_write_bytes(out / "results.csv", buf.getvalue().encode())
     tables = build_tables(rows, order)
+    projected = [c[0] for c in PROJECTION_COLUMNS] if any("proj_success" in r for r in rows) else []
     summary = {
         "items": len(rows), "failed": sum(r.get("status") != "ok" for r in rows),
         "by_method": group_means(rows, [c[0] for c in KINEMATIC_COLUMNS] + [c[0] for c in SIM_COLUMNS]
-                                 + [c[0] for c in CROSSCHECK_COLUMNS], order=order),
+                                 + [c[0] for c in CROSSCHECK_COLUMNS] + projected, order=order),
     }
     atomic_write_bytes(out / "summary.json", json.dumps(summary, indent=2).encode())
     atomic_write_bytes(out / "tables.md", "\n".join(tables.values()).encode())

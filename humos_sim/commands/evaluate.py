@@ -9,8 +9,10 @@ from humos_sim.errors import InputError
 from humos_sim.options import add_flags, add_set_argument, field_default, from_args
 
 FLAGS = {"source_identity": "--source-identity", "max_seconds": "--max-seconds", "simulate": "--no-sim",
-         "track.assist_vertical_timeconst": "--assist-vertical-timeconst"}
-"""EvalConfig field -> its flag (``--set`` reaches the others, e.g. ``track.feedforward=true``)."""
+         "track.assist_vertical_timeconst": "--assist-vertical-timeconst", "project": "--project",
+         "backend": "--backend"}
+"""EvalConfig field -> its flag (``--set`` reaches the others, e.g. ``track.feedforward=true`` or
+``projection.samples=128``)."""
 
 
 def add_arguments(parser) -> None:

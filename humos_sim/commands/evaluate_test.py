@@ -1,16 +1,23 @@
-"""``humos-sim evaluate`` on files given by a pattern: generated joint positions, evaluated on
-a body, one row per file."""
+"""``humos-sim evaluate`` on files given by a pattern (generated joint positions, evaluated on
+a body, one row per file) and with ``--project`` (the projection's columns)."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
 
+from eval.runner import EvalConfig, config_digest, kinematic_metrics, make_projector
 from humos_sim import cli
+from humos_sim.body import load_body
 from humos_sim.commands.evaluate import expand_motions
+from humos_sim.constants import LEARNING_FPS
 from humos_sim.data import load_motion
+from humos_sim.data.preprocess import resample
 from humos_sim.errors import InputError
 from humos_sim.skeleton import TPOSE_JOINTS
+from tracking.projection_config import ProjectionConfig
+from tracking.projection_result import realised_motion
 
 
 def test_a_pattern_evaluates_every_matching_file(tmp_path, capsys, adult_male_body):
@@ -28,3 +35,39 @@ def test_a_pattern_evaluates_every_matching_file(tmp_path, capsys, adult_male_bo
     assert all(r["status"] == "ok" and float(r["float_cm"]) >= 0.0 for r in rows)
     with pytest.raises(InputError, match="matches no file"):
         expand_motions((str(tmp_path / "*.bvh"),))
+
+
+def test_project_adds_the_projection_of_every_item(tmp_path, capsys):
+    """``--project``: each row carries the projection of its motion on its body (``proj_*``: the
+    same numbers ``Projector`` gives for that motion, the realised motion's kinematic metrics) and
+    the tables a projection table; the rows are keyed apart from those without it."""
+    out = tmp_path / "eval"
+    search = ["--set", "projection.samples=16", "--set", "projection.iterations=2"]  # few samples: short
+    assert cli.main(["evaluate", "--motions", "deepmimic:walk", "--identities", "adult-male", "--methods", "source",
+                     "--max-seconds", "0.8", "--no-sim", "--no-report", "--project", *search, "--out", str(out)]) == 0
+    with open(out / "results.csv") as f:
+        row, = list(csv.DictReader(f))
+    assert row["status"] == "ok", row["failure_reason"]
+    motion = resample(load_motion("deepmimic:walk"), LEARNING_FPS)
+    n = int(0.8 * motion.fps) + 1
+    motion = motion.replace(root_translation=motion.root_translation[:n], rotations=motion.rotations[:n])
+    body = load_body(motion.source_identity)
+    config = EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), methods=("source",),
+                        project=True, projection=ProjectionConfig(samples=16, iterations=2))
+    direct = make_projector(config).project([(motion, body.identity)])[0]
+    assert row["proj_success"] == str(direct.success) == "True"
+    assert float(row["proj_mpjpe_mm"]) == pytest.approx(direct.track.metrics.mpjpe_mm)
+    assert float(row["proj_hinge_deviation_deg"]) == pytest.approx(direct.item_dict()["hinge_deviation_deg_mean"])
+    realised = kinematic_metrics(body, realised_motion(direct.track, motion, ground_offset=0.0))
+    assert all(float(row[f"proj_{k}"]) == pytest.approx(v) for k, v in realised.items())
+    # the realised motion stands on the floor (the simulation's frame); the raw walk sinks deeper
+    assert float(row["proj_penetrate_cm"]) < 0.6 * float(row["penetrate_cm"])  # measured: 1.03 vs 2.28 cm
+    tables = (out / "tables.md").read_text()
+    assert "### Projection" in tables and "MPJPE projected (mm)" in tables
+    assert json.loads((out / "summary.json").read_text())["by_method"]["source"]["proj_success"] == 100.0
+    plain = EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",), methods=("source",))
+    assert config_digest(config, "source") != config_digest(plain, "source")
+    capsys.readouterr()
+    assert cli.main(["evaluate", "--motions", "deepmimic:walk", "--identities", "adult-male", "--project",
+                     "--set", "projection.samples=0", "--no-report", "--out", str(tmp_path / "bad")]) == 2
+    assert "projection.samples: expected a positive number" in capsys.readouterr().err
