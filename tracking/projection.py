@@ -183,9 +183,17 @@ class _Clip:
         dot = np.abs(np.sum(qpos[..., 3:7] * ref.qpos[at, 3:7], axis=-1))
         ori_err = 2 * np.arccos(np.clip(dot, 0.0, 1.0))
         hinge_sq = ((qpos[..., 7:] - ref.qpos[at, 7:]) ** 2).mean(-1)
-        cost = ((joint_err / config.joint_scale_m) ** 2 + (com_err / config.com_scale_m) ** 2
-                + (root_err / config.root_scale_m) ** 2 + (ori_err / config.orientation_scale_rad) ** 2
-                + config.hinge_weight * hinge_sq / config.hinge_scale_rad ** 2).mean(1)
+        per_state = ((joint_err / config.joint_scale_m) ** 2 + (com_err / config.com_scale_m) ** 2
+                     + (root_err / config.root_scale_m) ** 2 + (ori_err / config.orientation_scale_rad) ** 2
+                     + config.hinge_weight * hinge_sq / config.hinge_scale_rad ** 2)
+        if config.velocity_weight > 0:
+            root_vel = state[:, at - first - 1, 1 + model.nq:1 + model.nq + 6]
+            root_vel = np.where(finite[:, None, None], root_vel, ref.qvel[at, :6][None])
+            lin = np.linalg.norm(root_vel[..., :3] - ref.qvel[at, :3], axis=-1) / config.velocity_scale_mps
+            ang = np.linalg.norm(root_vel[..., 3:6] - ref.qvel[at, 3:6], axis=-1) / config.angular_velocity_scale_radps
+            per_state = per_state + config.velocity_weight * (lin ** 2 + ang ** 2)
+        terminal = config.terminal_weight
+        cost = (per_state.sum(1) + terminal * per_state[:, -1]) / (per_state.shape[1] + terminal)
         sigma = np.where(self.sigma > 0, self.sigma, 1.0)
         cost += config.effort_weight * ((cand / sigma) ** 2).mean((1, 2))
         touched = np.stack([(t.sensordata[:, layout.touch_sensor] > 0).any() for t in trajectories])

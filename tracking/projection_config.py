@@ -20,12 +20,15 @@ GROUPS = ("legs", "torso", "arms", "wrists")
 class ProjectionConfig:
     """How the control search runs (defaults measured on the vendored clips, docs/projection.md)."""
 
-    samples: int = 64
-    """Rollouts per round (N); sample 0 is the current mean."""
+    samples: int = 48
+    """Rollouts per round (N); sample 0 is the current mean (48 with 0.05 s knots: better on every
+    measured clip than 64 with 0.1 s knots, at 1.5x the compute; docs/projection.md)."""
     iterations: int = 3
     """Rounds per planning step (annealing: sigma shrinks by ``sigma_decay`` each round)."""
-    knot_s: float = 0.1
-    """Control knot spacing (s); offsets are linear between knots (SAMCON's 0.1 s pieces)."""
+    knot_s: float = 0.05
+    """Control knot spacing (s); offsets are linear between knots, one knot is committed per
+    planning step (SAMCON's pieces are 0.1 s; measured: 0.05 s keeps the run, dances and spin up
+    and closer to the reference, docs/projection.md)."""
     horizon_s: float = 0.4
     """Look-ahead of one planning step (s), a multiple of ``knot_s``; one knot is committed."""
     sigma_rad: tuple[float, float, float, float] = (0.15, 0.1, 0.1, 0.05)
@@ -48,6 +51,15 @@ class ProjectionConfig:
     effort_weight: float = 0.1
     fall_cost: float = 1.0e3
     """Cost scales and weights (our choice: errors of ~5 cm / ~6 deg cost 1, a fall dominates)."""
+    velocity_weight: float = 0.0
+    """Weight of the pelvis velocity terms, (linear velocity error / ``velocity_scale_mps``)^2 +
+    (angular velocity error / ``angular_velocity_scale_radps``)^2, per evaluated state: they
+    penalise a drift before it has become a position error (our choice)."""
+    velocity_scale_mps: float = 0.5
+    angular_velocity_scale_radps: float = 1.0
+    terminal_weight: float = 0.0
+    """Extra weight of the horizon's last evaluated state (a terminal cost: where the plan leaves
+    the body matters for the steps after it; our choice)."""
     rescue_rounds: int = 3
     """Extra rounds of a planning step in which every sample so far fell inside the horizon
     (SAMCON-like retries where the plain search fails; our choice)."""
@@ -60,8 +72,10 @@ class ProjectionConfig:
         options.check_types(self, prefix)
         options.positive(self, "samples", "iterations", "cost_every_steps", "knot_s", "horizon_s", "sigma_decay",
                          "temperature", "joint_scale_m", "com_scale_m", "root_scale_m", "orientation_scale_rad",
-                         "hinge_scale_rad", "rescue_scale", "fall_cost", prefix=prefix)
-        options.non_negative(self, "rescue_rounds", "hinge_weight", "effort_weight", prefix=prefix)
+                         "hinge_scale_rad", "rescue_scale", "fall_cost", "velocity_scale_mps",
+                         "angular_velocity_scale_radps", prefix=prefix)
+        options.non_negative(self, "rescue_rounds", "hinge_weight", "effort_weight", "velocity_weight",
+                             "terminal_weight", prefix=prefix)
         options.in_range(self, "elite_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
         if not all(s >= 0 for s in self.sigma_rad):
             raise options.bad_value(options.path(prefix, "sigma_rad"), f"{len(GROUPS)} numbers >= 0 "

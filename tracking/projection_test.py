@@ -15,8 +15,8 @@ from tracking.projection import Kinematics, Projector, interpolate_knots, knot_g
 from tracking.projection_config import ProjectionConfig
 from tracking.projection_result import ProjectionResult
 
-# Few samples keep the test short on 2 cores; measured: 16 samples x 2 rounds succeed on the walk
-# (MPJPE 92 mm, ~4 s), 64 x 3 (the default) give 43 mm.
+# Few samples keep the test short on 2 cores; measured: 16 samples x 2 rounds (0.05 s knots) succeed
+# on the walk (MPJPE 72 mm, ~8 s), 48 x 3 (the default) give 38 mm.
 SMALL = ProjectionConfig(samples=16, iterations=2)
 
 
@@ -40,7 +40,7 @@ def test_projected_walk_succeeds_where_open_loop_pd_falls(projector, projected, 
     assert not open_loop.success and "fell" in open_loop.metrics.failure_reason
     m = projected.track.metrics
     assert m.success, m.failure_reason
-    assert m.mpjpe_mm < 0.75 * open_loop.metrics.mpjpe_mm  # measured: 92 vs 164 mm
+    assert m.mpjpe_mm < 0.6 * open_loop.metrics.mpjpe_mm  # measured: 72 vs 164 mm
     assert m.residual_force_mean_n == 0.0  # unassisted
     planning_steps = len(projected.knot_steps) - 1  # rescue rounds (where every sample fell) add more
     assert projected.compute["rollouts"] >= SMALL.samples * SMALL.iterations * planning_steps
@@ -121,9 +121,11 @@ def test_knot_grid():
 
 @pytest.mark.parametrize("changes, field", [
     ({"samples": 0}, "samples"), ({"iterations": -1}, "iterations"), ({"samples": 2.5}, "samples"),
-    ({"knot_s": 0.0}, "knot_s"), ({"horizon_s": 0.25}, "horizon_s"), ({"horizon_s": 0.05}, "horizon_s"),
+    ({"knot_s": 0.0}, "knot_s"), ({"horizon_s": 0.33}, "horizon_s"), ({"horizon_s": 0.03}, "horizon_s"),
     ({"elite_fraction": 0.0}, "elite_fraction"), ({"sigma_rad": (0.1, 0.1)}, "sigma_rad"),
     ({"effort_weight": -1.0}, "effort_weight"), ({"temperature": True}, "temperature"),
+    ({"velocity_weight": -1.0}, "velocity_weight"), ({"velocity_scale_mps": 0.0}, "velocity_scale_mps"),
+    ({"terminal_weight": -0.5}, "terminal_weight"),
 ])
 def test_bad_options(changes, field):
     with pytest.raises(InputError, match=field):
@@ -133,7 +135,7 @@ def test_bad_options(changes, field):
 def test_bad_inputs(projector, walk):
     with pytest.raises(InputError, match="assist"):
         Projector(SMALL, TrackConfig(assist=True), backend="mujoco")
-    short = walk.replace(root_translation=walk.root_translation[:3], rotations=walk.rotations[:3])  # 0.07 s
+    short = walk.replace(root_translation=walk.root_translation[:2], rotations=walk.rotations[:2])  # 0.03 s
     with pytest.raises(InputError, match="knot_s"):
         projector.project([(short, walk.source_identity)])
     with pytest.raises(InputError, match="knot_s"):

@@ -14,7 +14,7 @@ KEYS = {"motion", "identity", "success", "failure_reason", "time_to_fall_s", "mp
 
 def test_project_json_and_files(tmp_path, capsys):
     out = tmp_path / "project"
-    # few samples keep it short; measured: the turn succeeds with 8 samples x 1 round (MPJPE 74 mm)
+    # few samples keep it short; measured: the turn succeeds with 8 samples x 1 round (MPJPE 79 mm)
     code = cli.main(["project", "deepmimic:walker/turn_left0", "--out", str(out), "--samples", "8",
                      "--iterations", "1", "--backend", "mujoco", "--json"])
     assert code == 0
@@ -22,7 +22,7 @@ def test_project_json_and_files(tmp_path, capsys):
     item = summary["items"][0]
     assert set(item) == KEYS and item["motion"] == "deepmimic:walker/turn_left0"
     assert item["success"] and item["identity"] == load_motion("deepmimic:walker/turn_left0").source_identity.label
-    assert item["rollouts"] >= 8 * 13  # 13 planning steps of 0.1 s
+    assert item["rollouts"] >= 8 * 25  # 25 planning steps of 0.05 s
     assert json.loads((out / "project.json").read_text()) == summary
     stem = out / "00_deepmimic_walker_turn_left0"
     result = ProjectionResult.load(stem.with_name(stem.name + ".npz"))
@@ -34,5 +34,5 @@ def test_project_json_and_files(tmp_path, capsys):
 def test_project_bad_options(tmp_path, capsys):
     code = cli.main(["project", "deepmimic:walk", "--out", str(tmp_path), "--samples", "0", "--backend", "mujoco"])
     assert code == 2 and "--samples (samples)" in capsys.readouterr().err
-    code = cli.main(["project", "deepmimic:walk", "--out", str(tmp_path), "--horizon", "0.25", "--backend", "mujoco"])
+    code = cli.main(["project", "deepmimic:walk", "--out", str(tmp_path), "--horizon", "0.33", "--backend", "mujoco"])
     assert code == 2 and "--horizon (horizon_s)" in capsys.readouterr().err
