@@ -21,7 +21,8 @@ are bit-exactly one open-loop rollout of the final controls from the clip's init
 result is that rollout's ``TrackResult``, computed by ``Tracker.run``, the same path ``track``
 takes (metrics identical by construction).
 
-Cost of a sample (per evaluated step every ``cost_every_steps``, averaged over the horizon):
+Cost of a sample (per evaluated step every ``cost_every_steps``, averaged over the horizon, the
+last one counted ``1 + terminal_weight`` times):
 (mean joint position error / ``joint_scale_m``)^2 + (CoM error / ``com_scale_m``)^2 + (root position
 error / ``root_scale_m``)^2 + (root orientation error / ``orientation_scale_rad``)^2 +
 ``hinge_weight`` (RMS hinge error / ``hinge_scale_rad``)^2, plus ``effort_weight`` times the mean
@@ -186,12 +187,6 @@ class _Clip:
         per_state = ((joint_err / config.joint_scale_m) ** 2 + (com_err / config.com_scale_m) ** 2
                      + (root_err / config.root_scale_m) ** 2 + (ori_err / config.orientation_scale_rad) ** 2
                      + config.hinge_weight * hinge_sq / config.hinge_scale_rad ** 2)
-        if config.velocity_weight > 0:
-            root_vel = state[:, at - first - 1, 1 + model.nq:1 + model.nq + 6]
-            root_vel = np.where(finite[:, None, None], root_vel, ref.qvel[at, :6][None])
-            lin = np.linalg.norm(root_vel[..., :3] - ref.qvel[at, :3], axis=-1) / config.velocity_scale_mps
-            ang = np.linalg.norm(root_vel[..., 3:6] - ref.qvel[at, 3:6], axis=-1) / config.angular_velocity_scale_radps
-            per_state = per_state + config.velocity_weight * (lin ** 2 + ang ** 2)
         terminal = config.terminal_weight
         cost = (per_state.sum(1) + terminal * per_state[:, -1]) / (per_state.shape[1] + terminal)
         sigma = np.where(self.sigma > 0, self.sigma, 1.0)

@@ -51,15 +51,10 @@ class ProjectionConfig:
     effort_weight: float = 0.1
     fall_cost: float = 1.0e3
     """Cost scales and weights (our choice: errors of ~5 cm / ~6 deg cost 1, a fall dominates)."""
-    velocity_weight: float = 0.0
-    """Weight of the pelvis velocity terms, (linear velocity error / ``velocity_scale_mps``)^2 +
-    (angular velocity error / ``angular_velocity_scale_radps``)^2, per evaluated state: they
-    penalise a drift before it has become a position error (our choice)."""
-    velocity_scale_mps: float = 0.5
-    angular_velocity_scale_radps: float = 1.0
     terminal_weight: float = 0.0
-    """Extra weight of the horizon's last evaluated state (a terminal cost: where the plan leaves
-    the body matters for the steps after it; our choice)."""
+    """Extra weight of the horizon's last evaluated state in the average (a terminal cost: where
+    the plan leaves the body matters for the steps after it; our choice; measured mixed, off,
+    docs/projection.md)."""
     rescue_rounds: int = 3
     """Extra rounds of a planning step in which every sample so far fell inside the horizon
     (SAMCON-like retries where the plain search fails; our choice)."""
@@ -72,10 +67,9 @@ class ProjectionConfig:
         options.check_types(self, prefix)
         options.positive(self, "samples", "iterations", "cost_every_steps", "knot_s", "horizon_s", "sigma_decay",
                          "temperature", "joint_scale_m", "com_scale_m", "root_scale_m", "orientation_scale_rad",
-                         "hinge_scale_rad", "rescue_scale", "fall_cost", "velocity_scale_mps",
-                         "angular_velocity_scale_radps", prefix=prefix)
-        options.non_negative(self, "rescue_rounds", "hinge_weight", "effort_weight", "velocity_weight",
-                             "terminal_weight", prefix=prefix)
+                         "hinge_scale_rad", "rescue_scale", "fall_cost", prefix=prefix)
+        options.non_negative(self, "rescue_rounds", "hinge_weight", "effort_weight", "terminal_weight",
+                             prefix=prefix)
         options.in_range(self, "elite_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
         if not all(s >= 0 for s in self.sigma_rad):
             raise options.bad_value(options.path(prefix, "sigma_rad"), f"{len(GROUPS)} numbers >= 0 "
