@@ -179,8 +179,9 @@ class _Clip:
         qpos = np.where(finite[:, None, None], qpos, ref.qpos[at][None])
         joints, com = self.kin(qpos)
         joint_err = np.linalg.norm(joints - self.ref_joints[at], axis=-1).mean(-1)  # (N, E)
-        com_err = np.linalg.norm(com - self.ref_com[at], axis=-1)
-        root_err = np.linalg.norm(qpos[..., :3] - ref.qpos[at, :3], axis=-1)
+        vertical = np.array([1.0, 1.0, config.vertical_weight])  # of the CoM and root errors
+        com_err = np.linalg.norm((com - self.ref_com[at]) * vertical, axis=-1)
+        root_err = np.linalg.norm((qpos[..., :3] - ref.qpos[at, :3]) * vertical, axis=-1)
         dot = np.abs(np.sum(qpos[..., 3:7] * ref.qpos[at, 3:7], axis=-1))
         ori_err = 2 * np.arccos(np.clip(dot, 0.0, 1.0))
         hinge_sq = ((qpos[..., 7:] - ref.qpos[at, 7:]) ** 2).mean(-1)

@@ -51,6 +51,9 @@ class ProjectionConfig:
     effort_weight: float = 0.1
     fall_cost: float = 1.0e3
     """Cost scales and weights (our choice: errors of ~5 cm / ~6 deg cost 1, a fall dominates)."""
+    vertical_weight: float = 1.0
+    """Weight of the vertical component in the CoM and root position errors (below 1: a reference
+    whose feet float above the floor, which no body can follow, costs less; our choice)."""
     terminal_weight: float = 0.0
     """Extra weight of the horizon's last evaluated state in the average (a terminal cost: where
     the plan leaves the body matters for the steps after it; our choice; measured mixed, off,
@@ -69,7 +72,7 @@ class ProjectionConfig:
                          "temperature", "joint_scale_m", "com_scale_m", "root_scale_m", "orientation_scale_rad",
                          "hinge_scale_rad", "rescue_scale", "fall_cost", prefix=prefix)
         options.non_negative(self, "rescue_rounds", "hinge_weight", "effort_weight", "terminal_weight",
-                             prefix=prefix)
+                             "vertical_weight", prefix=prefix)
         options.in_range(self, "elite_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
         if not all(s >= 0 for s in self.sigma_rad):
             raise options.bad_value(options.path(prefix, "sigma_rad"), f"{len(GROUPS)} numbers >= 0 "

@@ -124,7 +124,7 @@ def test_knot_grid():
     ({"knot_s": 0.0}, "knot_s"), ({"horizon_s": 0.33}, "horizon_s"), ({"horizon_s": 0.03}, "horizon_s"),
     ({"elite_fraction": 0.0}, "elite_fraction"), ({"sigma_rad": (0.1, 0.1)}, "sigma_rad"),
     ({"effort_weight": -1.0}, "effort_weight"), ({"temperature": True}, "temperature"),
-    ({"terminal_weight": -0.5}, "terminal_weight"),
+    ({"terminal_weight": -0.5}, "terminal_weight"), ({"vertical_weight": -1.0}, "vertical_weight"),
 ])
 def test_bad_options(changes, field):
     with pytest.raises(InputError, match=field):
