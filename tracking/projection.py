@@ -24,9 +24,10 @@ takes (metrics identical by construction).
 Cost of a sample (per evaluated step every ``cost_every_steps``, averaged over the horizon, the
 last one counted ``1 + terminal_weight`` times):
 (mean joint position error / ``joint_scale_m``)^2 + (CoM error / ``com_scale_m``)^2 + (root position
-error / ``root_scale_m``)^2 + (root orientation error / ``orientation_scale_rad``)^2 +
-``hinge_weight`` (RMS hinge error / ``hinge_scale_rad``)^2, plus ``effort_weight`` times the mean
-squared offset in units of the first round's sigma, plus ``fall_cost`` for a non-foot floor
+error / ``root_scale_m``)^2 (CoM and root: the vertical component times ``vertical_weight``) +
+(root orientation error / ``orientation_scale_rad``)^2 + ``hinge_weight`` (RMS hinge error /
+``hinge_scale_rad``)^2, plus ``effort_weight`` times the mean squared offset in units of the first
+round's sigma, plus ``fall_cost`` for a non-foot floor
 contact or a mean joint error above ``TrackConfig.fall_error_m`` (track's own fall rules), and
 ``fall_cost`` squared for a non-finite state (divergence).
 """
