@@ -300,6 +300,11 @@ def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, trac
             if not falling:
                 break
             _round(falling, config.rescue_scale * config.sigma_decay ** round_, backend, config)
+        for _ in range(config.refine_rounds):  # more rounds where the best sample still tracks poorly
+            poor = [c for c in active if config.refine_cost < c.best < config.fall_cost]
+            if not poor:
+                break
+            _round(poor, config.sigma_decay ** (config.iterations - 1), backend, config)
         steps = [c.window()[2] - c.window()[1] for c in active]
         pieces = [c.piece() for c in active]
         if exact:

@@ -63,6 +63,13 @@ class ProjectionConfig:
     (SAMCON-like retries where the plain search fails; our choice)."""
     rescue_scale: float = 2.0
     """Sigma multiplier of the first rescue round (then ``sigma_decay`` per round)."""
+    refine_rounds: int = 0
+    """Extra rounds of a planning step whose best sample still costs more than ``refine_cost``
+    (without falling), at the last regular round's sigma: more search only where the tracking is
+    poor (our choice)."""
+    refine_cost: float = 10.0
+    """Cost above which a planning step gets the ``refine_rounds`` (our choice: ~1.5x the scales
+    on every term)."""
     seed: int = 0
     """Seed of the sampling noise (each clip draws from its own generator of this seed)."""
 
@@ -70,8 +77,8 @@ class ProjectionConfig:
         options.check_types(self, prefix)
         options.positive(self, "samples", "iterations", "cost_every_steps", "knot_s", "horizon_s", "sigma_decay",
                          "temperature", "joint_scale_m", "com_scale_m", "root_scale_m", "orientation_scale_rad",
-                         "hinge_scale_rad", "rescue_scale", "fall_cost", prefix=prefix)
-        options.non_negative(self, "rescue_rounds", "hinge_weight", "effort_weight", "terminal_weight",
+                         "hinge_scale_rad", "rescue_scale", "fall_cost", "refine_cost", prefix=prefix)
+        options.non_negative(self, "rescue_rounds", "refine_rounds", "hinge_weight", "effort_weight", "terminal_weight",
                              "vertical_weight", prefix=prefix)
         options.in_range(self, "elite_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
         if not all(s >= 0 for s in self.sigma_rad):

@@ -125,6 +125,7 @@ def test_knot_grid():
     ({"elite_fraction": 0.0}, "elite_fraction"), ({"sigma_rad": (0.1, 0.1)}, "sigma_rad"),
     ({"effort_weight": -1.0}, "effort_weight"), ({"temperature": True}, "temperature"),
     ({"terminal_weight": -0.5}, "terminal_weight"), ({"vertical_weight": -1.0}, "vertical_weight"),
+    ({"refine_rounds": -1}, "refine_rounds"), ({"refine_cost": 0.0}, "refine_cost"),
 ])
 def test_bad_options(changes, field):
     with pytest.raises(InputError, match=field):
