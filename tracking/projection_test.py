@@ -143,3 +143,20 @@ def test_bad_inputs(projector, walk):
             [(walk, walk.source_identity)])
     with pytest.raises(InputError, match="controls"):
         projector.replay(walk, walk.source_identity, np.zeros((10, 63)))
+
+
+def test_refine_rounds_run_only_where_the_best_sample_costs_more(projector, walk):
+    """``refine_rounds``: one more round per planning step whose best sample costs more than
+    ``refine_cost`` (and did not fall); none where every step tracks below it."""
+    short = walk.replace(root_translation=walk.root_translation[:3], rotations=walk.rotations[:3])  # 0.07 s
+    prepared = projector.tracker.prepare(short, walk.source_identity)
+    base = dataclasses.replace(SMALL, samples=4, iterations=1)
+    plans = {cost: search([prepared], projector.tracker.backend, dataclasses.replace(
+        base, refine_rounds=1, refine_cost=cost), projector.track_config)[0] for cost in (1e-9, 999.0)}
+    plain = search([prepared], projector.tracker.backend, base, projector.track_config)[0]
+    steps = len(plain.knot_steps) - 1  # 2 planning steps (0.05 s knots), nothing falls in 0.07 s
+    assert plain.rollouts == base.samples * steps
+    assert plans[1e-9].rollouts == plain.rollouts + base.samples * steps  # every step refined once
+    assert plans[999.0].rollouts == plain.rollouts  # no step costs that much: the plain search
+    assert np.array_equal(plans[999.0].control, plain.control)
+    assert not np.array_equal(plans[1e-9].control, plain.control)
