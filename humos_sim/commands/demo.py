@@ -30,7 +30,7 @@ QUICK_SECONDS = 1.0  # ours: CI's demo (< 1 min)
 CROSSCHECK_FPS = 250.0  # the crosscheck CLI's default time base (frames on 2 ms physics steps)
 VIDEO_FPS = 20.0  # HUMOS's learning frame rate (§4.1): the tracked clips are at 20 fps
 PROJECTION_CLIP = "deepmimic:walk"  # 1.27 s on its fitted source identity: open-loop PD falls at 0.77 s
-# ours: samples x rounds for CI's demo (measured: 5-14 s on 2 cores, the walk succeeds at 92 mm)
+# ours: samples x rounds for CI's demo (measured, 0.05 s knots: 8-21 s on 2 cores, the walk succeeds at 72 mm)
 QUICK_PROJECTION_SAMPLES = (16, 2)
 
 
