@@ -21,14 +21,14 @@ class ProjectionConfig:
     """How the control search runs (defaults measured on the vendored clips, docs/projection.md)."""
 
     samples: int = 48
-    """Rollouts per round (N); sample 0 is the current mean (48 with 0.05 s knots: better on every
-    measured clip than 64 with 0.1 s knots, at 1.5x the compute; docs/projection.md)."""
+    """Rollouts per round (N); sample 0 is the current mean (48 on 0.05 s knots: the 14 upright
+    clips stay up, 12 with 64 on 0.1 s knots, at 1.4x the compute; docs/projection.md)."""
     iterations: int = 3
     """Rounds per planning step (annealing: sigma shrinks by ``sigma_decay`` each round)."""
     knot_s: float = 0.05
     """Control knot spacing (s); offsets are linear between knots, one knot is committed per
-    planning step (SAMCON's pieces are 0.1 s; measured: 0.05 s keeps the run, dances and spin up
-    and closer to the reference, docs/projection.md)."""
+    planning step (SAMCON's pieces are 0.1 s; measured: 0.05 s keeps the spin and dance_b up and
+    the run and dance_a closer to the reference, docs/projection.md)."""
     horizon_s: float = 0.4
     """Look-ahead of one planning step (s), a multiple of ``knot_s``; one knot is committed."""
     sigma_rad: tuple[float, float, float, float] = (0.15, 0.1, 0.1, 0.05)
