@@ -27,6 +27,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from humos_sim.io import atomic_write_bytes  # noqa: E402
+from tracking.projection_config import ProjectionConfig  # noqa: E402
 
 UPRIGHT = ("walk", "run", "jump", "kick", "punch", "spin", "spinkick", "dance_a", "dance_b",
            "walker/0walk_forward", "walker/turn_left0", "walker/turn_left1", "walker/turn_right0",
@@ -65,7 +66,6 @@ def _item(args: tuple) -> dict:
     clip, identity, samples, threads, iterations, feedforward, overrides = args
     from tracking.controller import TrackConfig  # noqa: PLC0415
     from tracking.projection import Projector  # noqa: PLC0415
-    from tracking.projection_config import ProjectionConfig  # noqa: PLC0415
     from tracking.tracker import Tracker  # noqa: PLC0415
 
     motion, target = clip_item(clip, identity)
@@ -168,7 +168,8 @@ def main(argv=None) -> int:
     parser.add_argument("--clips", default=",".join(UPRIGHT), help="comma-separated DeepMimic clip names")
     parser.add_argument("--identities", default="source",
                         help="comma-separated identities; 'source' = each clip's fitted source identity")
-    parser.add_argument("--samples", default="64", help="comma-separated sample counts")
+    parser.add_argument("--samples", default=str(ProjectionConfig.samples),
+                        help="comma-separated sample counts (default: ProjectionConfig's)")
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--no-feedforward", action="store_true", help="plan around PD targets alone")
     parser.add_argument("--workers", type=int, default=1, help="items projected at a time (processes)")

@@ -4,7 +4,7 @@ batch; success and MPJPE per item against open-loop PD on the same backend, GPU 
 second of motion, and the search's rollout throughput against a bare ``mujoco_warp.step`` of the
 same worlds.
 
-    python benchmarks/projection_gpu.py                      # 14 upright clips x 5 bodies = 70 items, 64 samples
+    python benchmarks/projection_gpu.py                      # 14 upright clips x 5 bodies = 70 items, default samples
     python benchmarks/projection_gpu.py --clips walk,run --identities source --samples 32 --device cpu   # a smoke run
 
 Prints a markdown table per identity (``benchmarks/projection.py``'s columns; the wall column
@@ -31,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.projection import UPRIGHT, clip_item, table, table_row  # noqa: E402
 from benchmarks.tracking_gpu import bare_step_rate  # noqa: E402
+from tracking.projection_config import ProjectionConfig  # noqa: E402
 
 IDENTITIES = "source,adult-male,heavy-male,short-female,tall-male"
 
@@ -64,7 +65,8 @@ def main(argv=None) -> int:
     parser.add_argument("--clips", default=",".join(UPRIGHT), help="comma-separated DeepMimic clip names")
     parser.add_argument("--identities", default=IDENTITIES,
                         help="comma-separated identities; 'source' = each clip's fitted source identity")
-    parser.add_argument("--samples", type=int, default=64)
+    parser.add_argument("--samples", type=int, default=ProjectionConfig.samples,
+                        help="rollouts per round (default: ProjectionConfig's)")
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--device", default=None, help="warp device (default: cuda:0 if present, else cpu)")
     parser.add_argument("--graph-steps", type=int, default=50, help="steps per captured CUDA graph")
@@ -80,7 +82,6 @@ def main(argv=None) -> int:
 
     from tracking.controller import TrackConfig  # noqa: PLC0415
     from tracking.projection import Projector  # noqa: PLC0415
-    from tracking.projection_config import ProjectionConfig  # noqa: PLC0415
     from tracking.tracker import Tracker  # noqa: PLC0415
     from tracking.types import Job  # noqa: PLC0415
     from tracking.warp import WarpBackend, WarpOptions  # noqa: PLC0415

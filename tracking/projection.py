@@ -21,11 +21,13 @@ are bit-exactly one open-loop rollout of the final controls from the clip's init
 result is that rollout's ``TrackResult``, computed by ``Tracker.run``, the same path ``track``
 takes (metrics identical by construction).
 
-Cost of a sample (per evaluated step every ``cost_every_steps``, averaged over the horizon):
+Cost of a sample (per evaluated step every ``cost_every_steps``, averaged over the horizon, the
+last one counted ``1 + terminal_weight`` times):
 (mean joint position error / ``joint_scale_m``)^2 + (CoM error / ``com_scale_m``)^2 + (root position
-error / ``root_scale_m``)^2 + (root orientation error / ``orientation_scale_rad``)^2 +
-``hinge_weight`` (RMS hinge error / ``hinge_scale_rad``)^2, plus ``effort_weight`` times the mean
-squared offset in units of the first round's sigma, plus ``fall_cost`` for a non-foot floor
+error / ``root_scale_m``)^2 (CoM and root: the vertical component times ``vertical_weight``) +
+(root orientation error / ``orientation_scale_rad``)^2 + ``hinge_weight`` (RMS hinge error /
+``hinge_scale_rad``)^2, plus ``effort_weight`` times the mean squared offset in units of the first
+round's sigma, plus ``fall_cost`` for a non-foot floor
 contact or a mean joint error above ``TrackConfig.fall_error_m`` (track's own fall rules), and
 ``fall_cost`` squared for a non-finite state (divergence).
 """
@@ -179,14 +181,17 @@ class _Clip:
         qpos = np.where(finite[:, None, None], qpos, ref.qpos[at][None])
         joints, com = self.kin(qpos)
         joint_err = np.linalg.norm(joints - self.ref_joints[at], axis=-1).mean(-1)  # (N, E)
-        com_err = np.linalg.norm(com - self.ref_com[at], axis=-1)
-        root_err = np.linalg.norm(qpos[..., :3] - ref.qpos[at, :3], axis=-1)
+        vertical = np.array([1.0, 1.0, config.vertical_weight])  # of the CoM and root errors
+        com_err = np.linalg.norm((com - self.ref_com[at]) * vertical, axis=-1)
+        root_err = np.linalg.norm((qpos[..., :3] - ref.qpos[at, :3]) * vertical, axis=-1)
         dot = np.abs(np.sum(qpos[..., 3:7] * ref.qpos[at, 3:7], axis=-1))
         ori_err = 2 * np.arccos(np.clip(dot, 0.0, 1.0))
         hinge_sq = ((qpos[..., 7:] - ref.qpos[at, 7:]) ** 2).mean(-1)
-        cost = ((joint_err / config.joint_scale_m) ** 2 + (com_err / config.com_scale_m) ** 2
-                + (root_err / config.root_scale_m) ** 2 + (ori_err / config.orientation_scale_rad) ** 2
-                + config.hinge_weight * hinge_sq / config.hinge_scale_rad ** 2).mean(1)
+        per_state = ((joint_err / config.joint_scale_m) ** 2 + (com_err / config.com_scale_m) ** 2
+                     + (root_err / config.root_scale_m) ** 2 + (ori_err / config.orientation_scale_rad) ** 2
+                     + config.hinge_weight * hinge_sq / config.hinge_scale_rad ** 2)
+        terminal = config.terminal_weight
+        cost = (per_state.sum(1) + terminal * per_state[:, -1]) / (per_state.shape[1] + terminal)
         sigma = np.where(self.sigma > 0, self.sigma, 1.0)
         cost += config.effort_weight * ((cand / sigma) ** 2).mean((1, 2))
         touched = np.stack([(t.sensordata[:, layout.touch_sensor] > 0).any() for t in trajectories])
@@ -302,6 +307,11 @@ def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, trac
             if not falling:
                 break
             _round(falling, config.rescue_scale * config.sigma_decay ** round_, backend, config, every)
+        for _ in range(config.refine_rounds):  # more rounds where the best sample still tracks poorly
+            poor = [c for c in active if config.refine_cost < c.best < config.fall_cost]
+            if not poor:
+                break
+            _round(poor, config.sigma_decay ** (config.iterations - 1), backend, config, every)
         steps = [c.window()[2] - c.window()[1] for c in active]
         pieces = [c.piece() for c in active]
         if exact:

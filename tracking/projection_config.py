@@ -20,12 +20,15 @@ GROUPS = ("legs", "torso", "arms", "wrists")
 class ProjectionConfig:
     """How the control search runs (defaults measured on the vendored clips, docs/projection.md)."""
 
-    samples: int = 64
-    """Rollouts per round (N); sample 0 is the current mean."""
+    samples: int = 48
+    """Rollouts per round (N); sample 0 is the current mean (48 on 0.05 s knots: the 14 upright
+    clips stay up, 12 with 64 on 0.1 s knots, at 1.4x the compute; docs/projection.md)."""
     iterations: int = 3
     """Rounds per planning step (annealing: sigma shrinks by ``sigma_decay`` each round)."""
-    knot_s: float = 0.1
-    """Control knot spacing (s); offsets are linear between knots (SAMCON's 0.1 s pieces)."""
+    knot_s: float = 0.05
+    """Control knot spacing (s); offsets are linear between knots, one knot is committed per
+    planning step (SAMCON's pieces are 0.1 s; measured: 0.05 s keeps the spin and dance_b up and
+    the run and dance_a closer to the reference, docs/projection.md)."""
     horizon_s: float = 0.4
     """Look-ahead of one planning step (s), a multiple of ``knot_s``; one knot is committed."""
     sigma_rad: tuple[float, float, float, float] = (0.15, 0.1, 0.1, 0.05)
@@ -48,11 +51,25 @@ class ProjectionConfig:
     effort_weight: float = 0.1
     fall_cost: float = 1.0e3
     """Cost scales and weights (our choice: errors of ~5 cm / ~6 deg cost 1, a fall dominates)."""
+    vertical_weight: float = 1.0
+    """Weight of the vertical component in the CoM and root position errors (below 1: a reference
+    whose feet float above the floor, which no body can follow, costs less; our choice)."""
+    terminal_weight: float = 0.0
+    """Extra weight of the horizon's last evaluated state in the average (a terminal cost: where
+    the plan leaves the body matters for the steps after it; our choice; measured mixed, off,
+    docs/projection.md)."""
     rescue_rounds: int = 3
     """Extra rounds of a planning step in which every sample so far fell inside the horizon
     (SAMCON-like retries where the plain search fails; our choice)."""
     rescue_scale: float = 2.0
     """Sigma multiplier of the first rescue round (then ``sigma_decay`` per round)."""
+    refine_rounds: int = 0
+    """Extra rounds of a planning step whose best sample still costs more than ``refine_cost``
+    (without falling), at the last regular round's sigma: more search only where the tracking is
+    poor (our choice)."""
+    refine_cost: float = 10.0
+    """Cost above which a planning step gets the ``refine_rounds`` (our choice: ~1.5x the scales
+    on every term)."""
     seed: int = 0
     """Seed of the sampling noise (each clip draws from its own generator of this seed)."""
 
@@ -60,8 +77,9 @@ class ProjectionConfig:
         options.check_types(self, prefix)
         options.positive(self, "samples", "iterations", "cost_every_steps", "knot_s", "horizon_s", "sigma_decay",
                          "temperature", "joint_scale_m", "com_scale_m", "root_scale_m", "orientation_scale_rad",
-                         "hinge_scale_rad", "rescue_scale", "fall_cost", prefix=prefix)
-        options.non_negative(self, "rescue_rounds", "hinge_weight", "effort_weight", prefix=prefix)
+                         "hinge_scale_rad", "rescue_scale", "fall_cost", "refine_cost", prefix=prefix)
+        options.non_negative(self, "rescue_rounds", "refine_rounds", "hinge_weight", "effort_weight", "terminal_weight",
+                             "vertical_weight", prefix=prefix)
         options.in_range(self, "elite_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
         if not all(s >= 0 for s in self.sigma_rad):
             raise options.bad_value(options.path(prefix, "sigma_rad"), f"{len(GROUPS)} numbers >= 0 "

@@ -15,8 +15,8 @@ from tracking.projection import Kinematics, Projector, interpolate_knots, knot_g
 from tracking.projection_config import ProjectionConfig
 from tracking.projection_result import ProjectionResult
 
-# Few samples keep the test short on 2 cores; measured: 16 samples x 2 rounds succeed on the walk
-# (MPJPE 92 mm, ~4 s), 64 x 3 (the default) give 43 mm.
+# Few samples keep the test short on 2 cores; measured: 16 samples x 2 rounds (0.05 s knots) succeed
+# on the walk (MPJPE 72 mm, ~8 s), 48 x 3 (the default) give 38 mm.
 SMALL = ProjectionConfig(samples=16, iterations=2)
 
 
@@ -40,7 +40,7 @@ def test_projected_walk_succeeds_where_open_loop_pd_falls(projector, projected, 
     assert not open_loop.success and "fell" in open_loop.metrics.failure_reason
     m = projected.track.metrics
     assert m.success, m.failure_reason
-    assert m.mpjpe_mm < 0.75 * open_loop.metrics.mpjpe_mm  # measured: 92 vs 164 mm
+    assert m.mpjpe_mm < 0.6 * open_loop.metrics.mpjpe_mm  # measured: 72 vs 164 mm
     assert m.residual_force_mean_n == 0.0  # unassisted
     planning_steps = len(projected.knot_steps) - 1  # rescue rounds (where every sample fell) add more
     assert projected.compute["rollouts"] >= SMALL.samples * SMALL.iterations * planning_steps
@@ -121,9 +121,11 @@ def test_knot_grid():
 
 @pytest.mark.parametrize("changes, field", [
     ({"samples": 0}, "samples"), ({"iterations": -1}, "iterations"), ({"samples": 2.5}, "samples"),
-    ({"knot_s": 0.0}, "knot_s"), ({"horizon_s": 0.25}, "horizon_s"), ({"horizon_s": 0.05}, "horizon_s"),
+    ({"knot_s": 0.0}, "knot_s"), ({"horizon_s": 0.33}, "horizon_s"), ({"horizon_s": 0.03}, "horizon_s"),
     ({"elite_fraction": 0.0}, "elite_fraction"), ({"sigma_rad": (0.1, 0.1)}, "sigma_rad"),
     ({"effort_weight": -1.0}, "effort_weight"), ({"temperature": True}, "temperature"),
+    ({"terminal_weight": -0.5}, "terminal_weight"), ({"vertical_weight": -1.0}, "vertical_weight"),
+    ({"refine_rounds": -1}, "refine_rounds"), ({"refine_cost": 0.0}, "refine_cost"),
 ])
 def test_bad_options(changes, field):
     with pytest.raises(InputError, match=field):
@@ -133,7 +135,7 @@ def test_bad_options(changes, field):
 def test_bad_inputs(projector, walk):
     with pytest.raises(InputError, match="assist"):
         Projector(SMALL, TrackConfig(assist=True), backend="mujoco")
-    short = walk.replace(root_translation=walk.root_translation[:3], rotations=walk.rotations[:3])  # 0.07 s
+    short = walk.replace(root_translation=walk.root_translation[:2], rotations=walk.rotations[:2])  # 0.03 s
     with pytest.raises(InputError, match="knot_s"):
         projector.project([(short, walk.source_identity)])
     with pytest.raises(InputError, match="knot_s"):
@@ -149,7 +151,8 @@ def test_projection_on_mjwarp_replays_on_mjwarp(walk):
     controls replay through track's path on the same backend to the same result."""
     warp_backend = pytest.importorskip("tracking.warp")
     backend = warp_backend.WarpBackend(warp_backend.WarpOptions(device="cpu"))
-    config = dataclasses.replace(SMALL, samples=8, iterations=1)  # warp's CPU device steps slowly
+    # warp's CPU device steps slowly: few samples and rounds, 0.1 s knots (half the planning steps)
+    config = dataclasses.replace(SMALL, samples=8, iterations=1, knot_s=0.1)
     projector = Projector(config, TrackConfig(feedforward=True), backend=backend)
     first = int(0.9 * walk.fps) + 1  # 0.9 s of the walk: a stride on each foot
     short = walk.replace(root_translation=walk.root_translation[:first], rotations=walk.rotations[:first])
@@ -164,3 +167,20 @@ def test_projection_on_mjwarp_replays_on_mjwarp(walk):
     replayed = projector.replay(short, walk.source_identity, result.control)
     assert replayed.metrics == m
     backend.close()
+
+
+def test_refine_rounds_run_only_where_the_best_sample_costs_more(projector, walk):
+    """``refine_rounds``: one more round per planning step whose best sample costs more than
+    ``refine_cost`` (and did not fall); none where every step tracks below it."""
+    short = walk.replace(root_translation=walk.root_translation[:3], rotations=walk.rotations[:3])  # 0.07 s
+    prepared = projector.tracker.prepare(short, walk.source_identity)
+    base = dataclasses.replace(SMALL, samples=4, iterations=1)
+    plans = {cost: search([prepared], projector.tracker.backend, dataclasses.replace(
+        base, refine_rounds=1, refine_cost=cost), projector.track_config)[0] for cost in (1e-9, 999.0)}
+    plain = search([prepared], projector.tracker.backend, base, projector.track_config)[0]
+    steps = len(plain.knot_steps) - 1  # 2 planning steps (0.05 s knots), nothing falls in 0.07 s
+    assert plain.rollouts == base.samples * steps
+    assert plans[1e-9].rollouts == plain.rollouts + base.samples * steps  # every step refined once
+    assert plans[999.0].rollouts == plain.rollouts  # no step costs that much: the plain search
+    assert np.array_equal(plans[999.0].control, plain.control)
+    assert not np.array_equal(plans[1e-9].control, plain.control)
