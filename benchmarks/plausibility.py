@@ -167,7 +167,7 @@ def compute_projected(out: Path, rows: list[dict], clips, identities, specs, pro
                     keys.append(item_key(clip, identity, spec))
     print(f"projecting {len(items)} items in one search ...", file=sys.stderr)
     results = projected_figures_many(items, projector, max_seconds)
-    settings = {"samples": projector.config.samples, "max_seconds": max_seconds,
+    settings = {"samples": projector.config.samples, "knot_s": projector.config.knot_s, "max_seconds": max_seconds,
                 "backend": projector.tracker.backend.name}
     with open(out / "items.jsonl", "a") as f:
         for key, figs in zip(keys, results):

@@ -296,11 +296,13 @@ def simulated_figures(motion, body) -> dict[str, float]:
     }
 
 
-def default_projector(samples: int | None = None, backend: str = "mujoco") -> Projector:
+def default_projector(samples: int | None = None, backend: str = "mujoco", knot_s: float | None = None) -> Projector:
     """The projection of the ``projected`` figures: ``ProjectionConfig`` defaults (``samples``
-    rollouts per round if given), unassisted tracking with the inverse-dynamics feed-forward (as
-    ``humos-sim project``), on ``backend`` (the CPU's ``mujoco.rollout`` by default)."""
-    config = ProjectionConfig() if samples is None else ProjectionConfig(samples=samples)
+    rollouts per round and ``knot_s`` knot spacing if given: a calibration's settings),
+    unassisted tracking with the inverse-dynamics feed-forward (as ``humos-sim project``), on
+    ``backend`` (the CPU's ``mujoco.rollout`` by default)."""
+    given = {"samples": samples, "knot_s": knot_s}
+    config = ProjectionConfig(**{k: v for k, v in given.items() if v is not None})
     return Projector(config, TrackConfig(feedforward=True), backend)
 
 

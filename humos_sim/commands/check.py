@@ -67,7 +67,7 @@ def _figures(items, sources, args, calibrated: dict | None = None) -> list[dict]
 
     rows = [figures(motion, body, [s for s in sources if s != "projected"]) for motion, body in items]
     if "projected" in sources:
-        projector = default_projector((calibrated or {}).get("samples"))
+        projector = default_projector((calibrated or {}).get("samples"), knot_s=(calibrated or {}).get("knot_s"))
         projected = projected_figures_many(items, projector, _projection_seconds(args, calibrated))
         for row, extra in zip(rows, projected):
             row.update(extra)
@@ -88,7 +88,8 @@ def _calibrate(args) -> int:
 
     items = [(motion, body) for _, _, motion, body in clean_motions()]
     rows = _figures(items, _sources(args, SOURCES), args)
-    projection = {"samples": ProjectionConfig().samples, "max_seconds": _projection_seconds(args)}
+    projection = {"samples": ProjectionConfig().samples, "knot_s": ProjectionConfig().knot_s,
+                  "max_seconds": _projection_seconds(args)}
     data = (f"clips {', '.join(CALIBRATION_CLIPS)} at 20 fps, feet planted (humos_sim.data.contact.plant_feet) on "
             f"{', '.join(CALIBRATION_IDENTITIES)} (source = each clip's fitted body); humos-sim check --calibrate")
     path = save_calibration(calibrate(rows, data, projection=projection),
