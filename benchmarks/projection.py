@@ -48,6 +48,12 @@ def clip_item(clip: str, identity: str) -> tuple:
     return ground(motion, load_body(identity)), identity
 
 
+def parse_overrides(items: list[str]) -> dict:
+    """``--set FIELD=VALUE`` items (VALUE as JSON; lists become tuples) -> ProjectionConfig fields."""
+    overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in items)}
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+
+
 def table_row(clip: str, identity: str, samples: int, iterations: int, threads: int, result, open_loop,
         wall: float) -> dict:
     """One table row: a ``ProjectionResult`` against the open-loop PD ``TrackResult`` of the same item."""
@@ -182,8 +188,7 @@ def main(argv=None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a ProjectionConfig field (a JSON value), e.g. horizon_s=0.6")
     args = parser.parse_args(argv)
-    overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
-    overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    overrides = parse_overrides(args.set)
     threads = args.threads or os.cpu_count() or 1
     items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward, overrides)
              for s in args.samples.split(",")

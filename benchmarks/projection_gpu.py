@@ -29,8 +29,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.projection import UPRIGHT, clip_item, table, table_row  # noqa: E402
+from benchmarks.projection import UPRIGHT, clip_item, parse_overrides, table, table_row  # noqa: E402
 from benchmarks.tracking_gpu import bare_step_rate  # noqa: E402
+from eval.verdict import cut  # noqa: E402
 from tracking.projection_config import ProjectionConfig  # noqa: E402
 
 IDENTITIES = "source,adult-male,heavy-male,short-female,tall-male"
@@ -86,9 +87,8 @@ def main(argv=None) -> int:
     from tracking.types import Job  # noqa: PLC0415
     from tracking.warp import WarpBackend, WarpOptions  # noqa: PLC0415
 
-    overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
-    overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
-    config = dataclasses.replace(ProjectionConfig(samples=args.samples, iterations=args.iterations), **overrides)
+    config = dataclasses.replace(ProjectionConfig(samples=args.samples, iterations=args.iterations),
+                                 **parse_overrides(args.set))
     options = WarpOptions(device=args.device, graph_steps=args.graph_steps)
     device = options.resolved_device()
     dev = wp.get_device(device)
@@ -99,10 +99,7 @@ def main(argv=None) -> int:
     items = []
     for clip, identity in keys:
         motion, target = clip_item(clip, identity)
-        if args.max_seconds is not None:
-            n = int(args.max_seconds * motion.fps) + 1
-            motion = motion.replace(root_translation=motion.root_translation[:n], rotations=motion.rotations[:n])
-        items.append((motion, target))
+        items.append((cut(motion, args.max_seconds), target))
     seconds = sum(m.duration for m, _ in items)
     print(f"{len(items)} items, {seconds:.1f} s of motion; {config.samples} samples x {config.iterations} rounds",
           flush=True)
