@@ -301,8 +301,11 @@ def default_projector(samples: int | None = None, backend: str = "mujoco", knot_
     rollouts per round and ``knot_s`` knot spacing if given: a calibration's settings),
     unassisted tracking with the inverse-dynamics feed-forward (as ``humos-sim project``), on
     ``backend`` (the CPU's ``mujoco.rollout`` by default)."""
-    given = {"samples": samples, "knot_s": knot_s}
-    config = ProjectionConfig(**{k: v for k, v in given.items() if v is not None})
+    config = ProjectionConfig()
+    if samples is not None:
+        config = dataclasses.replace(config, samples=samples)
+    if knot_s is not None:
+        config = dataclasses.replace(config, knot_s=knot_s)
     return Projector(config, TrackConfig(feedforward=True), backend)
 
 
