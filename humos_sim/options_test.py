@@ -15,6 +15,7 @@ from humos_sim.model.config import HumosConfig, get_config
 from humos_sim.options import ConfigError
 from mjcf.options import HumanoidOptions
 from tracking.controller import TrackConfig
+from tracking.projection_config import ProjectionConfig
 from tracking.warp.options import WarpOptions
 
 CONFIGS = (HumosConfig, HumanoidOptions, TrackConfig, WarpOptions)
@@ -108,5 +109,7 @@ def test_dict_round_trip_restores_tuples_and_sections():
 
 def test_describe_lists_every_leaf_with_its_doc():
     lines = options.describe(EvalConfig(motions=("deepmimic:walk",), identities=("adult-male",)))
-    assert len(lines) == len(options.field_paths(EvalConfig)) == 7 + len(dataclasses.fields(TrackConfig))
+    nested = len(dataclasses.fields(TrackConfig)) + len(dataclasses.fields(ProjectionConfig))
+    assert len(lines) == len(options.field_paths(EvalConfig)) == 9 + nested  # 9 leaves, track.*, projection.*
     assert any(line.startswith("track.timestep = 0.002    # Physics step (s)") for line in lines)
+    assert any(line.startswith("projection.knot_s = 0.05    # Control knot spacing (s)") for line in lines)
