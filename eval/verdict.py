@@ -97,7 +97,7 @@ from humos_sim.data.contact import plant_feet
 from humos_sim.data.preprocess import resample
 from humos_sim.data.rotations import geodesic_angle, matrix_slerp
 from humos_sim.errors import InputError
-from humos_sim.io import atomic_write_bytes
+from humos_sim.io import atomic_write_bytes, read_json
 from humos_sim.physics.zmp import center_of_mass
 from humos_sim.skeleton import FOOT_JOINTS
 from tracking import TrackConfig
@@ -409,12 +409,7 @@ def default_calibration_path() -> Path:
 def load_calibration(path: str | Path | None = None) -> dict:
     """The calibration JSON (default: the one shipped in the package)."""
     path = default_calibration_path() if path is None else Path(path)
-    if not path.is_file():
-        raise InputError(f"calibration file {str(path)!r} does not exist (make one: humos-sim check --calibrate)")
-    try:
-        cal = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise InputError(f"calibration file {str(path)!r} is not valid JSON: {exc}") from None
+    cal = read_json(path, "calibration file", hint=" (make one: humos-sim check --calibrate)")
     if not isinstance(cal, dict) or cal.get("version") != CALIBRATION_VERSION or "thresholds" not in cal:
         raise InputError(f"calibration file {str(path)!r}: expected version {CALIBRATION_VERSION} with 'thresholds'")
     return cal

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
+
+from humos_sim.errors import InputError
 
 
 def atomic_write(path: str | Path, write: Callable[[BinaryIO], object]) -> None:
@@ -56,3 +59,14 @@ def _fsync_dir(directory: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+def read_json(path: str | Path, what: str, error: type[InputError] = InputError, hint: str = "") -> Any:
+    """The JSON value in file ``path``; a missing file or invalid JSON is an ``error`` naming it
+    as ``what`` (e.g. "identity file"), with ``hint`` after the missing-file message."""
+    if not Path(path).is_file():
+        raise error(f"{what} {str(path)!r} does not exist{hint}")
+    try:
+        return json.loads(Path(path).read_text())
+    except json.JSONDecodeError as exc:
+        raise error(f"{what} {str(path)!r} is not valid JSON: {exc}") from None

@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 
 from humos_sim.errors import InputError
+from humos_sim.io import read_json
 
 ANNY_FIELDS: tuple[str, ...] = ("gender", "age", "muscle", "weight", "height", "proportions")
 ADULT_AGE = 2.0 / 3.0  # anny: age 2/3 is a young adult, 0.5 an adolescent (docs/design.md)
@@ -118,14 +119,7 @@ class Identity:
         if text in PRESETS:
             return cls.preset(text)
         if text.endswith(".json") or Path(text).is_file():
-            path = Path(text)
-            if not path.is_file():
-                raise IdentityError(f"identity file {text!r} does not exist")
-            try:
-                data = json.loads(path.read_text())
-            except json.JSONDecodeError as exc:
-                raise IdentityError(f"identity file {text!r} is not valid JSON: {exc}") from None
-            return cls.from_dict(data)
+            return cls.from_dict(read_json(text, "identity file", IdentityError))
         if "=" in text:
             values: dict[str, float] = {}
             for item in text.split(","):

@@ -17,12 +17,11 @@ items (``--set "train.betas=0.9;0.99"``).
 from __future__ import annotations
 
 import dataclasses
-import json
 import typing
-from pathlib import Path
 from typing import Any, Literal
 
 from humos_sim import options
+from humos_sim.io import read_json
 from humos_sim.options import ConfigError, in_range, non_negative, positive
 from humos_sim.skeleton import NUM_JOINTS
 
@@ -384,13 +383,7 @@ def get_config(spec: str, overrides: typing.Iterable[str] = ()) -> HumosConfig:
     if head in PRESETS:
         base = PRESETS[head]()
     elif head.endswith(".json"):
-        path = Path(head)
-        if not path.is_file():
-            raise ConfigError(f"config file {head!r} does not exist")
-        try:
-            base = HumosConfig.from_dict(json.loads(path.read_text()))
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"config file {head!r} is not valid JSON: {exc}") from None
+        base = HumosConfig.from_dict(read_json(head, "config file", ConfigError))
     else:
         raise ConfigError(f"unknown config {head!r}: expected one of {sorted(PRESETS)} or a .json file")
     return base.with_overrides([*mods, *overrides])
