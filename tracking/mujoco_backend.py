@@ -16,12 +16,11 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from humos_sim.errors import InputError
 from tracking.controller import TrackConfig
 from tracking.metrics import evaluate
 from tracking.planning import job_size, model_signature, mujoco_state_size, plan_calls
 from tracking.result import TrackResult
-from tracking.types import Cost, Job, Prepared, Progress, Trajectory, jobs_of, recorded_steps
+from tracking.types import Cost, Job, Prepared, Progress, Trajectory, check_every, jobs_of, recorded_steps
 
 BATCH_THREADS = 2  # items per rollout thread in one batch: enough to balance the threads, few
 # enough to bound the memory of prepared references and trajectories (our choice)
@@ -53,8 +52,7 @@ class MujocoBackend:
         """Roll out every job (``Backend.run``); ``progress(n)`` is called after each call with
         its job count. ``mujoco.rollout`` records every step; ``every`` > 1 keeps the rows of
         ``recorded_steps``."""
-        if every < 1:
-            raise InputError(f"argument 'every': expected a recording stride >= 1, got {every}")
+        check_every(every)
         out: list[Trajectory | None] = [None] * len(jobs)
         pool = self._rollout()
         for call in plan_calls([job_size(j) for j in jobs]):

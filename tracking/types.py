@@ -58,6 +58,13 @@ class Trajectory:
     """The recording stride the rollout ran with."""
 
 
+def check_every(every: int) -> int:
+    """``every`` if it is a recording stride (an int >= 1), else an ``InputError``."""
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise InputError(f"argument 'every': expected a recording stride >= 1, got {every!r}")
+    return every
+
+
 def recorded_steps(nstep: int, every: int = 1) -> np.ndarray:
     """Steps a rollout of ``nstep`` steps records with stride ``every`` (>= 1): every
     ``every``-th step (every - 1, 2 every - 1, ...) and always the last one, (ceil(nstep / every),)."""

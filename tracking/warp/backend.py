@@ -33,11 +33,10 @@ from concurrent.futures import ThreadPoolExecutor
 import mujoco
 import numpy as np
 
-from humos_sim.errors import InputError
 from tracking.controller import TrackConfig
 from tracking.planning import model_signature, plan_calls
 from tracking.result import TrackResult
-from tracking.types import Cost, Job, Prepared, Progress, Trajectory, jobs_of
+from tracking.types import Cost, Job, Prepared, Progress, Trajectory, check_every, jobs_of
 from tracking.warp.engine import Engine, Launched
 from tracking.warp.inputs import batch_inputs
 from tracking.warp.memory import data_bytes_per_world, io_bytes_per_world, physical_memory, plan_worlds
@@ -140,8 +139,7 @@ class WarpBackend:
         """Every job's ``Trajectory`` (``Backend.run``: the state after every step, or every
         ``every``-th, and that step's sensors), like ``MujocoBackend.run``. Device and host
         memory grow with nstep / every: for small batches or short horizons."""
-        if every < 1:
-            raise InputError(f"argument 'every': expected a recording stride >= 1, got {every}")
+        check_every(every)
         out: list[Trajectory | None] = [None] * len(jobs)
         for idx, outputs in self._batches(jobs, None, "full", progress, every):
             states, sensors = outputs["states"], outputs["sensors"]
