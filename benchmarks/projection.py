@@ -35,17 +35,21 @@ UPRIGHT = ("walk", "run", "jump", "kick", "punch", "spin", "spinkick", "dance_a"
 """The vendored clips a human performs upright (docs/motion.md): the acceptance set."""
 
 
-def clip_item(clip: str, identity: str) -> tuple:
+def clip_item(clip: str, identity: str, plant: bool = False) -> tuple:
     """(motion, identity) of a DeepMimic clip: on its fitted source identity (``"source"``), or
-    Simple-G (``eval.runner``): the source motion grounded on the target body."""
+    Simple-G (``eval.runner``): the source motion grounded on the target body. With ``plant``, the
+    clip's feet planted on that body instead (``humos_sim.data.contact.plant_feet``: ``source-p`` /
+    ``simple-p``, the verdict's clean data, docs/plausibility.md)."""
     from humos_sim.body import load_body  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
+    from humos_sim.data.contact import plant_feet  # noqa: PLC0415
     from humos_sim.data.preprocess import ground  # noqa: PLC0415
 
     motion = load_motion(f"deepmimic:{clip}")
-    if identity == "source":
-        return motion, motion.source_identity
-    return ground(motion, load_body(identity)), identity
+    target = motion.source_identity if identity == "source" else identity
+    if plant:
+        return plant_feet(motion, load_body(target)), target
+    return (motion if identity == "source" else ground(motion, load_body(target))), target
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -69,19 +73,20 @@ def table_row(clip: str, identity: str, samples: int, iterations: int, threads: 
 
 def _item(args: tuple) -> dict:
     """Project one (clip, identity, samples, threads, iterations) item and track it open loop."""
-    clip, identity, samples, threads, iterations, feedforward, overrides = args
+    clip, identity, samples, threads, iterations, feedforward, overrides, plant = args
     from tracking.controller import TrackConfig  # noqa: PLC0415
     from tracking.projection import Projector  # noqa: PLC0415
     from tracking.tracker import Tracker  # noqa: PLC0415
 
-    motion, target = clip_item(clip, identity)
+    motion, target = clip_item(clip, identity, plant)
     track = TrackConfig(feedforward=feedforward, nthread=threads)
     open_loop = Tracker(TrackConfig(nthread=threads), backend="mujoco").track([(motion, target)])[0]
     config = dataclasses.replace(ProjectionConfig(samples=samples, iterations=iterations), **overrides)
     projector = Projector(config, track, backend="mujoco")
     start = time.perf_counter()
     result = projector.project([(motion, target)])[0]
-    return table_row(clip, identity, samples, iterations, threads, result, open_loop, time.perf_counter() - start)
+    row = table_row(clip, identity, samples, iterations, threads, result, open_loop, time.perf_counter() - start)
+    return row | {"planted": plant}
 
 
 def throughput(samples: int, threads: int, steps: int = 200, repeats: int = 3) -> dict:
@@ -185,12 +190,15 @@ def main(argv=None) -> int:
     parser.add_argument("--crosscheck", default=None, metavar="IDENTITY",
                         help="also the walk's A-C / E-C cross-check, open-loop PD vs projected, on IDENTITY")
     parser.add_argument("--json", default=None, help="write every row to this file")
+    parser.add_argument("--plant", action="store_true",
+                        help="plant each clip's feet on its body first (source-p / simple-p: a floor-consistent "
+                             "reference; MPJPE is then against the planted clip)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a ProjectionConfig field (a JSON value), e.g. horizon_s=0.6")
     args = parser.parse_args(argv)
     overrides = parse_overrides(args.set)
     threads = args.threads or os.cpu_count() or 1
-    items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward, overrides)
+    items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward, overrides, args.plant)
              for s in args.samples.split(",")
              for i in args.identities.split(",") for c in args.clips.split(",")]
     start = time.perf_counter()

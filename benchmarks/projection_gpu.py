@@ -73,6 +73,8 @@ def main(argv=None) -> int:
     parser.add_argument("--graph-steps", type=int, default=50, help="steps per captured CUDA graph")
     parser.add_argument("--max-seconds", type=float, default=None, help="cut every clip to this length")
     parser.add_argument("--json", default=None, help="write every row and the totals to this file")
+    parser.add_argument("--plant", action="store_true",
+                        help="plant each clip's feet on its body first (source-p / simple-p)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a ProjectionConfig field (a JSON value), e.g. horizon_s=0.6")
     args = parser.parse_args(argv)
@@ -98,7 +100,7 @@ def main(argv=None) -> int:
     keys = [(c, i) for i in args.identities.split(",") for c in args.clips.split(",")]
     items = []
     for clip, identity in keys:
-        motion, target = clip_item(clip, identity)
+        motion, target = clip_item(clip, identity, args.plant)
         items.append((cut(motion, args.max_seconds), target))
     seconds = sum(m.duration for m, _ in items)
     print(f"{len(items)} items, {seconds:.1f} s of motion; {config.samples} samples x {config.iterations} rounds",

@@ -19,6 +19,12 @@ def add_identity_argument(parser, required: bool = True, default: str | None = N
     )
 
 
+def add_plant_argument(parser) -> None:
+    parser.add_argument("--plant", action="store_true",
+                        help="fit the motion to the body's feet first (ground per clip, planted feet on the floor: "
+                             "humos_sim.data.contact.plant_feet, docs/plausibility.md)")
+
+
 _json_stream = None  # the real stdout while ``json_stdout`` is active
 
 

@@ -20,7 +20,7 @@ plausible, 1 when one is not, 2 for bad input.
 
 from __future__ import annotations
 
-from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
+from humos_sim.commands._common import MOTION_HELP, add_identity_argument, add_plant_argument, print_json
 
 
 def add_arguments(parser) -> None:
@@ -32,8 +32,7 @@ def add_arguments(parser) -> None:
                         help="add the physics projection's criteria (searched unassisted tracking; slow on CPU)")
     parser.add_argument("--project-max-seconds", type=float, default=None, metavar="S",
                         help="projection: cut each motion to its first S s (default: the calibration's, else 2)")
-    parser.add_argument("--plant", action="store_true",
-                        help="fit the motion to the body's feet first (ground per clip, planted feet on the floor)")
+    add_plant_argument(parser)
     parser.add_argument("--calibration", default=None, metavar="PATH",
                         help="calibration JSON (default: the packaged eval/calibration.json)")
     parser.add_argument("--calibrate", action="store_true",

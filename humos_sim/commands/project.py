@@ -1,7 +1,10 @@
 """``humos-sim project``: project motions onto what an identity's humanoid can perform, unassisted.
 
 A sampling search (``tracking.projection``, docs/projection.md) optimises offsets to the PD
-targets of ``track`` (same humanoid, actuators, torque limits and timestep; no assist). Writes
+targets of ``track`` (same humanoid, actuators, torque limits and timestep; no assist).
+``--plant`` first fits each motion to its body's feet (``humos_sim.data.contact.plant_feet``):
+mocap whose feet hover or sink on this body then gets a floor-consistent reference, and the
+reference, MPJPE and correction are the planted motion's. Writes
 per motion ``NN_<motion>.npz`` + ``.json`` (``ProjectionResult``: controls, correction, compute),
 ``NN_<motion>_track.npz`` + ``.json`` (the ``TrackResult`` of the optimised controls, track's
 metrics) and ``NN_<motion>_motion.npz`` (the realised motion, a humos-sim motion file that
@@ -13,7 +16,7 @@ metrics) and ``NN_<motion>_motion.npz`` (the realised motion, a humos-sim motion
 
 from __future__ import annotations
 
-from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
+from humos_sim.commands._common import MOTION_HELP, add_identity_argument, add_plant_argument, print_json
 from humos_sim.commands.track import _stem
 from humos_sim.io import atomic_write_bytes
 from humos_sim.options import add_flags, add_set_argument, from_args
@@ -39,6 +42,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-feedforward", action="store_true",
                         help="search around the PD targets alone (default: plus the inverse-dynamics feed-forward)")
     parser.add_argument("--threads", type=int, default=None, help="rollout threads (default: all cores)")
+    add_plant_argument(parser)
 
 
 def run(args) -> int:
@@ -62,6 +66,11 @@ def run(args) -> int:
             raise InputError(f"option '--identity': motion {missing[0]!r} has no source identity; give "
                              "--identity (a preset, key=value phenotypes or a JSON file)")
         identities = [m.source_identity for m in motions]
+    if args.plant:
+        from humos_sim.body import load_body  # noqa: PLC0415
+        from humos_sim.data.contact import plant_feet  # noqa: PLC0415
+
+        motions = [plant_feet(m, load_body(i)) for m, i in zip(motions, identities)]
     config = from_args(ProjectionConfig(), args, FLAGS)
     track = TrackConfig(feedforward=not args.no_feedforward, nthread=args.threads)
     projector = Projector(config, track, backend=args.backend)
