@@ -64,7 +64,8 @@ def table_row(clip: str, identity: str, samples: int, iterations: int, threads: 
     m, pd, item = result.track.metrics, open_loop.metrics, result.item_dict()
     return {"clip": clip, "identity": identity, "samples": samples, "iterations": iterations, "threads": threads,
             "duration_s": m.duration_s, "success": m.success, "failure_reason": m.failure_reason,
-            "mpjpe_mm": m.mpjpe_mm, "open_loop_success": pd.success, "open_loop_fall_s": pd.time_to_fall_s,
+            "mpjpe_mm": m.mpjpe_mm, "mpjpe_root_relative_mm": m.mpjpe_root_relative_mm,
+            "open_loop_success": pd.success, "open_loop_fall_s": pd.time_to_fall_s,
             "open_loop_mpjpe_mm": pd.mpjpe_mm, "hinge_deviation_deg": item["hinge_deviation_deg_mean"],
             "root_deviation_mm": item["root_deviation_mm_mean"],
             "rollouts": result.compute["rollouts"], "physics_steps": result.compute["physics_steps"],
@@ -155,20 +156,22 @@ def crosscheck_walk(identity: str) -> dict:
 
 
 def table(rows: list[dict]) -> str:
-    head = ("| clip | identity | s | open-loop PD | MPJPE PD (mm) | projected | MPJPE (mm) | hinge dev (deg) "
-            "| root dev (mm) | rollouts | steps | wall s / s |")
-    lines = [head, "|" + "|".join([" --- "] * 12) + "|"]
+    head = ("| clip | identity | s | open-loop PD | MPJPE PD (mm) | projected | MPJPE (mm) | root-relative (mm) "
+            "| hinge dev (deg) | root dev (mm) | rollouts | steps | wall s / s |")
+    lines = [head, "|" + "|".join([" --- "] * 13) + "|"]
     for r in rows:
         pd = "ok" if r["open_loop_success"] else f"falls {r['open_loop_fall_s']:.2f} s"
         proj = "ok" if r["success"] else r["failure_reason"].split(":")[0]
         lines.append(f"| {r['clip']} | {r['identity']} | {r['duration_s']:.2f} | {pd} | {r['open_loop_mpjpe_mm']:.0f} "
-                     f"| {proj} | {r['mpjpe_mm']:.1f} | {r['hinge_deviation_deg']:.2f} | {r['root_deviation_mm']:.0f} "
+                     f"| {proj} | {r['mpjpe_mm']:.1f} | {r.get('mpjpe_root_relative_mm', float('nan')):.1f} "
+                     f"| {r['hinge_deviation_deg']:.2f} | {r['root_deviation_mm']:.0f} "
                      f"| {r['rollouts']} | {r['physics_steps']} | {r['seconds_per_motion_second']:.1f} |")
     ok = [r for r in rows if r["success"]]
     seconds = sum(r["duration_s"] for r in rows)
     lines.append("")
     lines.append(f"success {len(ok)} / {len(rows)} (open-loop PD {sum(r['open_loop_success'] for r in rows)}); "
-                 f"median MPJPE {statistics.median(r['mpjpe_mm'] for r in rows):.1f} mm; "
+                 f"median MPJPE {statistics.median(r['mpjpe_mm'] for r in rows):.1f} mm (root-relative "
+                 f"{statistics.median(r.get('mpjpe_root_relative_mm', float('nan')) for r in rows):.1f}); "
                  f"{sum(r['wall_s'] for r in rows) / seconds:.1f} wall s per s of motion "
                  f"({sum(r['physics_steps'] for r in rows) / seconds:.3g} physics steps per s of motion)")
     return "\n".join(lines)
