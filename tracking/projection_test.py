@@ -16,7 +16,7 @@ from tracking.projection_config import ProjectionConfig
 from tracking.projection_result import ProjectionResult
 
 # Few samples keep the test short on 2 cores; measured: 16 samples x 2 rounds (0.05 s knots) succeed
-# on the walk (MPJPE 72 mm, ~8 s), 48 x 3 (the default) give 38 mm.
+# on the walk (MPJPE 72 mm, ~8 s), 48 x 3 give 38 mm (the default is 72 x 3).
 SMALL = ProjectionConfig(samples=16, iterations=2)
 
 
