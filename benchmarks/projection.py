@@ -8,7 +8,9 @@ against a bare ``mujoco.rollout`` of the same worlds (CPU).
 
 Each (clip, identity, samples) item runs in its own process (``--workers`` at a time, each with
 ``--threads`` rollout threads). Prints a markdown table per sample count, the totals (successes,
-median MPJPE, wall seconds per second of motion) and, with ``--json``, writes every row.
+median MPJPE, the items' wall seconds summed per second of motion: the compute of one core per
+item with ``--threads 1``), the elapsed wall seconds per second of motion of the whole run (what
+``--workers`` cores in parallel take) and, with ``--json``, writes every row.
 """
 
 from __future__ import annotations
@@ -172,7 +174,7 @@ def table(rows: list[dict]) -> str:
     lines.append(f"success {len(ok)} / {len(rows)} (open-loop PD {sum(r['open_loop_success'] for r in rows)}); "
                  f"median MPJPE {statistics.median(r['mpjpe_mm'] for r in rows):.1f} mm (root-relative "
                  f"{statistics.median(r.get('mpjpe_root_relative_mm', float('nan')) for r in rows):.1f}); "
-                 f"{sum(r['wall_s'] for r in rows) / seconds:.1f} wall s per s of motion "
+                 f"{sum(r['wall_s'] for r in rows) / seconds:.1f} s of item wall (summed) per s of motion "
                  f"({sum(r['physics_steps'] for r in rows) / seconds:.3g} physics steps per s of motion)")
     return "\n".join(lines)
 
@@ -216,14 +218,15 @@ def main(argv=None) -> int:
             if args.json:  # the rows so far: a run cut short keeps what it finished
                 atomic_write_bytes(args.json, json.dumps({"rows": [done[k] for k in sorted(done)]}, indent=2).encode())
     rows = [done[k] for k in sorted(done)]
-    print(f"{len(items)} items in {time.perf_counter() - start:.0f} s wall on {args.workers} worker(s) x "
-          f"{threads} thread(s), {os.cpu_count()} cores")
+    elapsed, motion_s = time.perf_counter() - start, sum(r["duration_s"] for r in rows)
+    print(f"{len(items)} items ({motion_s:.2f} s of motion) in {elapsed:.0f} s wall on {args.workers} worker(s) x "
+          f"{threads} thread(s), {os.cpu_count()} cores: {elapsed / motion_s:.1f} elapsed wall s per s of motion")
     for samples in args.samples.split(","):
         for identity in args.identities.split(","):
             group = [r for r in rows if r["samples"] == int(samples) and r["identity"] == identity]
             print(f"\n### samples={samples}, identity={identity}\n")
             print(table(group))
-    report = {"rows": rows}
+    report = {"rows": rows, "elapsed_s": elapsed, "workers": args.workers, "cores": os.cpu_count()}
     if args.throughput:
         report["throughput"] = [throughput(int(s), threads) for s in args.samples.split(",")]
         for t in report["throughput"]:
