@@ -32,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.projection import UPRIGHT, clip_item, parse_overrides, table, table_row  # noqa: E402
 from benchmarks.tracking_gpu import bare_step_rate  # noqa: E402
 from eval.verdict import cut  # noqa: E402
+from humos_sim.io import atomic_write_bytes  # noqa: E402
 from tracking.projection_config import ProjectionConfig  # noqa: E402
 
 IDENTITIES = "source,adult-male,heavy-male,short-female,tall-male"
@@ -168,7 +169,8 @@ def main(argv=None) -> int:
           f"{totals['ratio_device']:.2f} device; commits {len(commits)} calls, {totals['commit_wall_s']:.1f} s; "
           f"engine builds {totals['engine_build_s']:.1f} s")
     if args.json:
-        Path(args.json).write_text(json.dumps({"rows": rows, "totals": totals, "calls": backend.calls}, indent=2))
+        report = {"rows": rows, "totals": totals, "calls": backend.calls}
+        atomic_write_bytes(args.json, json.dumps(report, indent=2).encode())
     return 0
 
 
