@@ -381,7 +381,7 @@ def calibrate(clean_rows: Sequence[dict], data: str, quantile: float = CALIBRATI
               margin: float = CALIBRATION_MARGIN, projection: dict | None = None) -> dict:
     """A calibration (the JSON of ``eval/calibration.json``) from clean figure rows: every
     criterion with at least one finite clean value gets a threshold. ``projection``: the settings
-    the projected figures were computed with (``{"samples": N, "knot_s": S, "max_seconds": S}``), stored with
+    the projected figures were computed with (``{"samples": N, "knot_s": K, "max_seconds": S}``), stored with
     them so ``check --project`` projects as calibrated."""
     thresholds = {}
     for c in CRITERIA:

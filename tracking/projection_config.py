@@ -21,9 +21,9 @@ class ProjectionConfig:
     """How the control search runs (defaults measured on the vendored clips, docs/projection.md)."""
 
     samples: int = 72
-    """Rollouts per round (N); sample 0 is the current mean (72 on 0.05 s knots: 14 / 14 and 13 / 14
-    of the planted upright clips stay up over two seeds at a median MPJPE of 47 / 44 mm, 48 gives
-    53 / 61 mm at two thirds of the compute; docs/projection.md)."""
+    """Rollouts per round (N); sample 0 is the current mean (72 on 0.05 s knots: 14, 13 and 14 of the
+    14 planted upright clips stay up over three seeds at median MPJPEs of 47 / 44 / 47 mm; 48 gives
+    53 / 61 mm over two seeds at two thirds of the compute; docs/projection.md)."""
     iterations: int = 3
     """Rounds per planning step (annealing: sigma shrinks by ``sigma_decay`` each round)."""
     knot_s: float = 0.05
