@@ -43,3 +43,13 @@ def json_stdout() -> Iterator[None]:
 
 def print_json(obj) -> None:
     print(json.dumps(obj, indent=2), file=_json_stream or sys.stdout)
+
+
+def print_item_lines(items, detail) -> None:
+    """One line per item of a ``track`` or ``project`` summary: ok / FAIL, the motion, its MPJPE,
+    ``detail(item)`` (str) and the failure reason, if any."""
+    for item in items:
+        status = "ok  " if item["success"] else "FAIL"
+        mpjpe = "n/a" if item["mpjpe_mm"] is None else f"{item['mpjpe_mm']:.1f} mm"
+        print(f"{status} {item['motion']}: MPJPE {mpjpe}, {detail(item)}"
+              + (f"; {item['failure_reason']}" if item["failure_reason"] else ""))

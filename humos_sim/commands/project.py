@@ -16,7 +16,13 @@ metrics) and ``NN_<motion>_motion.npz`` (the realised motion, a humos-sim motion
 
 from __future__ import annotations
 
-from humos_sim.commands._common import MOTION_HELP, add_identity_argument, add_plant_argument, print_json
+from humos_sim.commands._common import (
+    MOTION_HELP,
+    add_identity_argument,
+    add_plant_argument,
+    print_item_lines,
+    print_json,
+)
 from humos_sim.commands.track import _stem
 from humos_sim.io import atomic_write_bytes
 from humos_sim.options import add_flags, add_set_argument, from_args
@@ -92,13 +98,9 @@ def run(args) -> int:
     if args.json:
         print_json(summary)
     else:
-        for item in summary["items"]:
-            status = "ok  " if item["success"] else "FAIL"
-            mpjpe = "n/a" if item["mpjpe_mm"] is None else f"{item['mpjpe_mm']:.1f} mm"
-            correction = item["hinge_deviation_deg_mean"] or float("nan")
-            print(f"{status} {item['motion']}: MPJPE {mpjpe}, correction {correction:.2f} deg "
-                  f"hinges / {item['root_deviation_mm_mean'] or float('nan'):.0f} mm root, "
-                  f"{item['seconds_per_motion_second']:.1f} s per s of motion"
-                  + (f"; {item['failure_reason']}" if item["failure_reason"] else ""))
+        print_item_lines(summary["items"], lambda item: (
+            f"correction {item['hinge_deviation_deg_mean'] or float('nan'):.2f} deg hinges / "
+            f"{item['root_deviation_mm_mean'] or float('nan'):.0f} mm root, "
+            f"{item['seconds_per_motion_second']:.1f} s per s of motion"))
         print(f"wrote {len(results)} projections to {out}")
     return 0

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import re
 
-from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_json
+from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_item_lines, print_json
 from humos_sim.io import atomic_write_bytes
 from humos_sim.options import add_flags, add_set_argument, field_default, from_args, set_field
 from tracking.backend import BACKEND_CHOICES
@@ -99,11 +99,7 @@ def run(args) -> int:
     if args.json:
         print_json(summary)
     else:
-        for item in summary["items"]:
-            status = "ok  " if item["success"] else "FAIL"
-            mpjpe = "n/a" if item["mpjpe_mm"] is None else f"{item['mpjpe_mm']:.1f} mm"
-            print(f"{status} {item['motion']}: MPJPE {mpjpe}, residual "
-                  f"{item['residual_force_pct_bw'] or 0:.1f} % body weight"
-                  + (f"; {item['failure_reason']}" if item["failure_reason"] else ""))
+        print_item_lines(summary["items"], lambda item: (
+            f"residual {item['residual_force_pct_bw'] or 0:.1f} % body weight"))
         print(f"wrote {len(results)} results to {out}")
     return code
