@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import re
 import sys
 from collections.abc import Iterator
 
@@ -43,6 +44,13 @@ def json_stdout() -> Iterator[None]:
 
 def print_json(obj) -> None:
     print(json.dumps(obj, indent=2), file=_json_stream or sys.stdout)
+
+
+def item_stem(index: int, name: str) -> str:
+    """File stem of item ``index`` of a ``track`` or ``project`` run: its number and its motion
+    name with safe characters."""
+    safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", name).strip("_") or "motion"
+    return f"{index:02d}_{safe}"
 
 
 def print_item_lines(items, detail) -> None:

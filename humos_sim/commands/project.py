@@ -20,10 +20,10 @@ from humos_sim.commands._common import (
     MOTION_HELP,
     add_identity_argument,
     add_plant_argument,
+    item_stem,
     print_item_lines,
     print_json,
 )
-from humos_sim.commands.track import _stem
 from humos_sim.io import atomic_write_bytes
 from humos_sim.options import add_flags, add_set_argument, from_args
 from tracking.backend import BACKEND_CHOICES
@@ -92,7 +92,7 @@ def run(args) -> int:
     out = Path(args.out)
     summary = {"items": []}
     for k, (spec, result) in enumerate(zip(args.motions, results)):
-        result.save(out / _stem(k, result.track.motion or spec))
+        result.save(out / item_stem(k, result.track.motion or spec))
         summary["items"].append(result.item_dict())
     atomic_write_bytes(out / "project.json", json.dumps(summary, indent=2).encode())
     if args.json:

@@ -9,9 +9,13 @@ batch summary ``track.json``; ``--video`` adds ``NN_<motion>.gif`` (simulated le
 
 from __future__ import annotations
 
-import re
-
-from humos_sim.commands._common import MOTION_HELP, add_identity_argument, print_item_lines, print_json
+from humos_sim.commands._common import (
+    MOTION_HELP,
+    add_identity_argument,
+    item_stem,
+    print_item_lines,
+    print_json,
+)
 from humos_sim.io import atomic_write_bytes
 from humos_sim.options import add_flags, add_set_argument, field_default, from_args, set_field
 from tracking.backend import BACKEND_CHOICES
@@ -50,12 +54,6 @@ def track_config(args) -> TrackConfig:
                      named={"assist_solref": "--assist-timeconst"})
 
 
-def _stem(index: int, name: str) -> str:
-    """File stem of item ``index``: its number and its motion name with safe characters."""
-    safe = re.sub(r"[^A-Za-z0-9._+-]+", "_", name).strip("_") or "motion"
-    return f"{index:02d}_{safe}"
-
-
 def run(args) -> int:
     import json  # noqa: PLC0415
     import sys  # noqa: PLC0415
@@ -78,7 +76,7 @@ def run(args) -> int:
     with tqdm(total=len(motions), desc="tracking", unit="motion", disable=None) as bar:
         results = tracker.track([(m, identity) for m in motions], progress=bar.update)
     summary = {"items": []}
-    stems = [_stem(k, result.motion or spec) for k, (spec, result) in enumerate(zip(args.motions, results))]
+    stems = [item_stem(k, result.motion or spec) for k, (spec, result) in enumerate(zip(args.motions, results))]
     for stem, result in zip(stems, results):
         result.save(out / stem)
         summary["items"].append(result.item_dict())
