@@ -5,6 +5,7 @@ against a bare ``mujoco.rollout`` of the same worlds (CPU).
     python benchmarks/projection.py                       # the 14 upright DeepMimic clips, source identities
     python benchmarks/projection.py --clips walk,run --samples 32,64,128 --workers 2 --threads 1
     python benchmarks/projection.py --identities heavy-male,short-female,tall-male   # Simple-G retargets
+    python benchmarks/projection.py --clips crawl,roll --contact-rule reference      # contacts of the reference
 
 Each (clip, identity, samples) item runs in its own process (``--workers`` at a time, each with
 ``--threads`` rollout threads). Prints a markdown table per sample count, the totals (successes,
@@ -76,20 +77,21 @@ def table_row(clip: str, identity: str, samples: int, iterations: int, threads: 
 
 def _item(args: tuple) -> dict:
     """Project one (clip, identity, samples, threads, iterations) item and track it open loop."""
-    clip, identity, samples, threads, iterations, feedforward, overrides, plant = args
+    clip, identity, samples, threads, iterations, feedforward, overrides, plant, contact_rule = args
     from tracking.controller import TrackConfig  # noqa: PLC0415
     from tracking.projection import Projector  # noqa: PLC0415
     from tracking.tracker import Tracker  # noqa: PLC0415
 
     motion, target = clip_item(clip, identity, plant)
-    track = TrackConfig(feedforward=feedforward, nthread=threads)
-    open_loop = Tracker(TrackConfig(nthread=threads), backend="mujoco").track([(motion, target)])[0]
+    track = TrackConfig(feedforward=feedforward, nthread=threads, contact_rule=contact_rule)
+    open_loop = Tracker(TrackConfig(nthread=threads, contact_rule=contact_rule),
+                        backend="mujoco").track([(motion, target)])[0]
     config = dataclasses.replace(ProjectionConfig(samples=samples, iterations=iterations), **overrides)
     projector = Projector(config, track, backend="mujoco")
     start = time.perf_counter()
     result = projector.project([(motion, target)])[0]
     row = table_row(clip, identity, samples, iterations, threads, result, open_loop, time.perf_counter() - start)
-    return row | {"planted": plant}
+    return row | {"planted": plant, "contact_rule": contact_rule}
 
 
 def throughput(samples: int, threads: int, steps: int = 200, repeats: int = 3) -> dict:
@@ -198,12 +200,16 @@ def main(argv=None) -> int:
     parser.add_argument("--plant", action="store_true",
                         help="plant each clip's feet on its body first (source-p / simple-p: a floor-consistent "
                              "reference; MPJPE is then against the planted clip)")
+    parser.add_argument("--contact-rule", default="feet", choices=("feet", "reference"),
+                        help="which non-foot floor contacts are a fall, open loop and projected "
+                             "(TrackConfig.contact_rule)")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="override a ProjectionConfig field (a JSON value), e.g. horizon_s=0.6")
     args = parser.parse_args(argv)
     overrides = parse_overrides(args.set)
     threads = args.threads or os.cpu_count() or 1
-    items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward, overrides, args.plant)
+    items = [(c, i, int(s), threads, args.iterations, not args.no_feedforward, overrides, args.plant,
+              args.contact_rule)
              for s in args.samples.split(",")
              for i in args.identities.split(",") for c in args.clips.split(",")]
     start = time.perf_counter()

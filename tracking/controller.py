@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from typing import Literal
 
 import mujoco
 import numpy as np
@@ -31,7 +32,7 @@ from humos_sim import options
 from humos_sim.body import Body
 from humos_sim.errors import InputError
 from humos_sim.skeleton import FOOT_SEGMENTS, JOINT_NAMES
-from mjcf.humanoid import ASSIST_AXES, compile_humanoid, smpl_body_ids
+from mjcf.humanoid import ASSIST_AXES, FLOOR_NAME, compile_humanoid, smpl_body_ids
 from mjcf.options import HumanoidOptions
 from tracking.reference import Reference
 
@@ -60,6 +61,21 @@ class TrackConfig:
     the weight where the reference's feet float)."""
     fall_error_m: float = FALL_ERROR_M
     """A frame whose mean joint position error exceeds this (m) is a fall (UHC / PHC)."""
+    contact_rule: Literal["feet", "reference"] = "feet"
+    """Which floor contacts of bodies off the feet are a fall: "feet", every one (DeepMimic's
+    early termination); "reference", those the reference does not make: a body touching while it
+    is outside the reference's support at every time within ``contact_window_s``
+    (``reference_touches``; for crawls, rolls, get-ups: docs/design.md "Falls")."""
+    contact_clearance_m: float = 0.05
+    """"reference" rule: a body within this (m) of the reference's lowest geom is part of its
+    support (our choice: ~ a limb segment's radius; ``reference_touches``)."""
+    contact_gap_m: float = 0.25
+    """"reference" rule: a reference whose lowest geom is farther than this (m) from the floor
+    is in flight, without support (our choice: above the <= 23 cm the vendored lying clips hover
+    on their fitted bodies, below the 59-92 cm of the spin's and backflip's flights)."""
+    contact_window_s: float = 0.1
+    """"reference" rule: the slack (s) in when a contact may start or end against the reference
+    (our choice: one knot of the projection's control grid, docs/projection.md)."""
     support_height_m: float = 0.03
     """Feed-forward: foot-box corners below this height (m) in the reference carry the ground
     reaction (our choice: ~ the geoms' fitting error plus a little clearance)."""
@@ -75,9 +91,9 @@ class TrackConfig:
     def validate(self, prefix: str = "") -> TrackConfig:
         options.check_types(self, prefix)
         options.positive(self, "timestep", "gain_scale", "fall_error_m", "support_height_m", "max_speed",
-                         prefix=prefix)
+                         "contact_clearance_m", "contact_gap_m", prefix=prefix)
         options.in_range(self, "min_support_fraction", 0.0, 1.0, high_open=True, prefix=prefix)
-        options.non_negative(self, "nthread", prefix=prefix)
+        options.non_negative(self, "nthread", "contact_window_s", prefix=prefix)
         if self.assist_vertical_timeconst is not None and not self.assist:
             where = options.path(prefix, "assist_vertical_timeconst")
             raise options.ConfigError(f"{where}: only applies with assist=True (--assist), got "
@@ -256,6 +272,52 @@ def feedforward_torques(model: mujoco.MjModel, layout: Layout, ref: Reference, c
     contact = np.einsum("fbcv,fbc->fv", jacp, foot_force) + np.einsum("fbcv,fbc->fv", jacr, foot_moment)
     tau = qfrc[:, 6:] - contact[:, 6:]
     return np.clip(tau, layout.joint_limit[:, 0], layout.joint_limit[:, 1])
+
+
+# ---- data in: the contacts the reference makes ---------------------------------------------------
+def reference_touches(model: mujoco.MjModel, layout: Layout, ref: Reference, config: TrackConfig) -> np.ndarray | None:
+    """(nstep + 1, len(layout.touch_bodies)) bool: True where the reference lets that body touch
+    the floor at step k under ``contact_rule="reference"``; None under "feet" (nowhere).
+
+    A source frame's support is what the reference has lowest (``mj_geomDistance`` of every
+    geom to the floor, signed): the bodies within ``contact_clearance_m`` of its lowest geom,
+    when that geom is within ``contact_gap_m`` of the floor (a reference that hovers, as lying
+    frames grounded by the clip's lowest point do, still has its support; one in flight has
+    none). A body may touch at step k when some frame within ``contact_window_s`` of k dt has it
+    in its support."""
+    if config.contact_rule == "feet":
+        return None
+    data = mujoco.MjData(model)
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_NAME)
+    geoms = np.array([g for g in range(model.ngeom) if g != floor])
+    touch_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) for name in layout.touch_bodies])
+    owner = model.geom_bodyid[geoms][None, :] == touch_ids[:, None]  # (ntouch, ngeom): body j's geoms
+    reach = 2 * config.contact_gap_m + config.contact_clearance_m  # larger distances are clipped to it
+    distance = np.empty((ref.num_frames, len(geoms)))
+    for f in range(ref.num_frames):
+        data.qpos[:] = ref.frame_qpos[f]
+        mujoco.mj_kinematics(model, data)
+        distance[f] = [mujoco.mj_geomDistance(model, data, int(g), floor, reach, None) for g in geoms]
+    lowest = distance.min(axis=1, keepdims=True)
+    body = np.where(owner[None], distance[:, None, :], np.inf).min(axis=2)  # (F, ntouch)
+    support = (body - lowest < config.contact_clearance_m) & (lowest < config.contact_gap_m)
+    times = np.arange(ref.nstep + 1) * ref.dt
+    allowed = np.zeros((ref.nstep + 1, len(touch_ids)), dtype=bool)
+    slack = config.contact_window_s + 0.5 * ref.dt  # a frame's step is the one nearest its time
+    for j in range(len(touch_ids)):
+        contact_times = ref.frame_times[support[:, j]]
+        if contact_times.size:
+            i = np.searchsorted(contact_times, times)
+            before = np.abs(times - contact_times[np.clip(i - 1, 0, None)])
+            after = np.abs(contact_times[np.clip(i, None, contact_times.size - 1)] - times)
+            allowed[:, j] = np.minimum(before, after) <= slack
+    return allowed
+
+
+def forbidden_touches(touching: np.ndarray, steps: np.ndarray, allowed: np.ndarray | None) -> np.ndarray:
+    """Of the non-foot floor contacts ``touching`` (n, ntouch) at steps ``steps`` (n,), those that
+    count as a fall: all of them, or those ``allowed`` (``reference_touches``) does not allow."""
+    return touching if allowed is None else touching & ~allowed[steps]
 
 
 # ---- data in: controls and initial state ------------------------------------------------------

@@ -17,6 +17,7 @@ from tracking.controller import (
     control_spec,
     feedforward_torques,
     initial_state,
+    reference_touches,
 )
 from tracking.metrics import joint_torques
 from tracking.reference import build_reference, hold_pose
@@ -144,6 +145,12 @@ def test_config_validation():
         TrackConfig(assist_vertical_timeconst=0.2).validate()
     with pytest.raises(InputError, match="nthread"):
         TrackConfig(nthread=-1).validate()
+    with pytest.raises(InputError, match="contact_rule"):
+        TrackConfig(contact_rule="hands").validate()  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="contact_gap_m"):
+        TrackConfig(contact_gap_m=0.0).validate()
+    with pytest.raises(InputError, match="contact_window_s"):
+        TrackConfig(contact_window_s=-0.1).validate()
     assert TrackConfig().validate().humanoid_options().tracking_sensors
 
 
@@ -162,3 +169,28 @@ def test_assist_pulls_pelvis_to_target(assisted):
     assert force[1] == pytest.approx(-layout.assist_kp[1] * 0.02, rel=1e-9)
     assert np.abs(force[[0, 2, 3, 4, 5]]).max() < 1e-6 * abs(force[1])
     assert layout.assist_kp[0] == pytest.approx(layout.mass / config.assist_solref[0] ** 2)
+
+
+def test_reference_touches_follow_the_references_support(adult_male_body, assisted):
+    """Real mocap on adult-male: the upright walk has no non-foot support (the two contact rules
+    agree); lying on its back (getup_faceup's first frame, measured: left shoulder 0 cm, spine3
+    1 cm, left wrist 28 cm above the floor) the back is support and the raised wrist is not;
+    lifted 0.5 m for its second half (in flight) only the first half, plus the window, is."""
+    _, model, layout, walk = assisted
+    feet, rule = TrackConfig(), TrackConfig(contact_rule="reference")
+    assert reference_touches(model, layout, walk, feet) is None
+    walking = reference_touches(model, layout, walk, rule)
+    assert walking.shape == (walk.nstep + 1, len(layout.touch_bodies)) and not walking.any()
+
+    lying = hold_pose(load_motion("deepmimic:getup_faceup"), 0.6)
+    root = lying.root_translation.copy()
+    half = lying.num_frames // 2
+    root[half:, 2] += 0.5
+    ref = build_reference(lying.replace(root_translation=root), adult_male_body, rule.timestep)
+    allowed = reference_touches(model, layout, ref, rule)
+    body = {name: allowed[:, j] for j, name in enumerate(layout.touch_bodies)}
+    last = ref.frame_steps[half - 1]  # the last frame on the floor
+    window = int(round(rule.contact_window_s / ref.dt))
+    assert body["l_shoulder"][:last + window + 1].all() and body["spine3"][:last + window + 1].all()
+    assert not body["l_wrist"].any() and not body["pelvis"].any()
+    assert not allowed[last + window + 1:].any()  # in flight, past the window: no support

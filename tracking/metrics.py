@@ -22,7 +22,7 @@ import numpy as np
 from humos_sim.constants import GRAVITY
 from humos_sim.errors import InputError
 from humos_sim.skeleton import NUM_JOINTS
-from tracking.controller import Layout, TrackConfig
+from tracking.controller import Layout, TrackConfig, forbidden_touches
 from tracking.reference import Reference
 from tracking.result import ClipMetrics, TrackResult
 from tracking.types import Job, Prepared, Trajectory
@@ -195,8 +195,8 @@ def first_fall(mean_error: np.ndarray, frame_steps: np.ndarray, touch_step: int 
                threshold: float, limit: int, dt: float) -> tuple[int | None, str]:
     """(failure step, reason) of the first fall before step ``limit`` (both backends): the first
     frame whose mean joint error ``mean_error (F,)`` exceeds ``threshold``, or the first floor
-    contact of a non-foot body (at ``touch_step``, of ``touch_bodies``), whichever is earlier;
-    (None, "") if neither."""
+    contact of a non-foot body that counts (``TrackConfig.contact_rule``; at ``touch_step``, of
+    ``touch_bodies``), whichever is earlier; (None, "") if neither."""
     step, reason = None, ""
     bad = np.flatnonzero((mean_error > threshold) & (frame_steps < limit))
     if bad.size:
@@ -299,7 +299,8 @@ def evaluate(prepared: Prepared, trajectory: Trajectory, config: TrackConfig, ba
     ref_joints = joint_positions(model, ref.qpos[steps], layout.body_ids)
     joint_error = np.linalg.norm(sim_joints - ref_joints, axis=-1)
     rel_error = np.linalg.norm((sim_joints - sim_joints[:, :1]) - (ref_joints - ref_joints[:, :1]), axis=-1)
-    touches = trajectory.sensordata[:, layout.touch_sensor] > 0
+    touches = forbidden_touches(trajectory.sensordata[:, layout.touch_sensor] > 0, np.arange(nstep),
+                                prepared.allowed_touch)
     fall_step, fall_reason = _first_fall(np.nan_to_num(joint_error, nan=np.inf), steps, touches, layout,
                                          config, limit, dt)
     fail_step, reason = fall_step, fall_reason

@@ -28,7 +28,8 @@ error / ``root_scale_m``)^2 (CoM and root: the vertical component times ``vertic
 (root orientation error / ``orientation_scale_rad``)^2 + ``hinge_weight`` (RMS hinge error /
 ``hinge_scale_rad``)^2, plus ``effort_weight`` times the mean squared offset in units of the first
 round's sigma, plus ``fall_cost`` for a non-foot floor
-contact or a mean joint error above ``TrackConfig.fall_error_m`` (track's own fall rules), and
+contact that counts (``TrackConfig.contact_rule``) or a mean joint error above
+``TrackConfig.fall_error_m`` (track's own fall rules), and
 ``fall_cost`` squared for a non-finite state (divergence).
 """
 
@@ -46,7 +47,7 @@ from humos_sim.errors import InputError
 from humos_sim.skeleton import NUM_JOINTS, PARENTS
 from mjcf.convert import qpos_to_rotations
 from tracking.backend import Backend
-from tracking.controller import TrackConfig
+from tracking.controller import TrackConfig, forbidden_touches
 from tracking.mujoco_backend import MujocoBackend
 from tracking.projection_config import Plan, ProjectionConfig, joint_sigma
 from tracking.projection_result import ProjectionResult
@@ -170,7 +171,7 @@ class _Clip:
         return [Job(model, state, c, self.job.control_spec) for c in control]
 
     def cost(self, trajectories: Sequence, cand: np.ndarray, config: ProjectionConfig) -> np.ndarray:
-        model, ref, layout = self.p.model, self.p.reference, self.p.layout
+        model, ref = self.p.model, self.p.reference
         _, first, last = self.window()
         every = config.cost_every_steps
         at = np.arange(first + every, last + 1, every) if last - first >= every else np.array([last])
@@ -194,10 +195,17 @@ class _Clip:
         cost = (per_state.sum(1) + terminal * per_state[:, -1]) / (per_state.shape[1] + terminal)
         sigma = np.where(self.sigma > 0, self.sigma, 1.0)
         cost += config.effort_weight * ((cand / sigma) ** 2).mean((1, 2))
-        touched = np.stack([(t.sensordata[:, layout.touch_sensor] > 0).any() for t in trajectories])
+        sampled = first + recorded_steps(last - first, trajectories[0].every)
+        touched = np.stack([self.touched(t.sensordata, sampled) for t in trajectories])
         fell = (joint_err > self.track.fall_error_m).any(1) | touched
         cost += config.fall_cost * fell
         return np.where(finite, cost, config.fall_cost ** 2)
+
+    def touched(self, sensordata: np.ndarray, steps: np.ndarray) -> bool:
+        """Whether sensor rows ``sensordata`` (n, nsensordata), recorded at steps ``steps`` (n,),
+        hold a non-foot floor contact that is a fall (``TrackConfig.contact_rule``)."""
+        touching = sensordata[:, self.p.layout.touch_sensor] > 0
+        return bool(forbidden_touches(touching, steps, self.p.allowed_touch).any())
 
     def update(self, cand: np.ndarray, cost: np.ndarray, config: ProjectionConfig) -> None:
         """Softmax-weighted mean of the elites (MPPI over the top ``elite_fraction``); remembers
@@ -232,10 +240,10 @@ class _Clip:
 
         model = self.p.model
         touched = False
-        for control in piece.control:
+        for step, control in enumerate(piece.control, start=int(self.grid[self.knot])):
             mujoco.mj_setState(model, self.data, control, piece.control_spec)
             mujoco.mj_step(model, self.data)
-            touched |= bool((self.data.sensordata[self.p.layout.touch_sensor] > 0).any())
+            touched |= self.touched(self.data.sensordata[None], np.array([step]))
         state = np.empty(piece.state0.size)
         mujoco.mj_getState(model, self.data, state, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
         return state, touched
@@ -317,8 +325,8 @@ def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, trac
         if exact:
             done = [c.step_exactly(p) for c, p in zip(active, pieces)]
         else:  # on the backend itself (MJWarp: float32), from the committed state without warmstart
-            done = [(t.state[-1], bool((t.sensordata[:, c.p.layout.touch_sensor] > 0).any()))
-                    for c, t in zip(active, backend.run(pieces))]
+            done = [(t.state[-1], c.touched(t.sensordata, c.grid[c.knot] + np.arange(p.nstep)))
+                    for c, p, t in zip(active, pieces, backend.run(pieces))]
         for c, p, (state, touched) in zip(active, pieces, done):
             c.commit(p, state, touched)
         elapsed = time.perf_counter() - start

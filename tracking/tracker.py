@@ -33,6 +33,7 @@ from tracking.controller import (
     control_spec,
     feedforward_torques,
     initial_state,
+    reference_touches,
 )
 from tracking.metrics import failed_result
 from tracking.reference import Reference, build_reference, reference_from, without_step_velocity
@@ -61,12 +62,13 @@ def _reference(motion: Motion, body: Body, model: mujoco.MjModel, layout: Layout
 
 def _assemble(name: str, body: Body, model: mujoco.MjModel, layout: Layout, ref: Reference, ff: np.ndarray | None,
               config: TrackConfig) -> Prepared:
-    """The item of a reference and its feed-forward torques (None without): controls, state0."""
+    """The item of a reference and its feed-forward torques (None without): controls, state0,
+    the floor contacts the reference allows."""
     control = control_sequence(layout, ref, config, ff)
     state0 = initial_state(model, ref)
     finite = np.isfinite(control).all() and np.isfinite(state0).all()  # NaN guard before stepping
     job = Job(model, state0, control, control_spec(config)) if finite else None
-    return Prepared(name, body.identity, model, layout, ref, job)
+    return Prepared(name, body.identity, model, layout, ref, job, reference_touches(model, layout, ref, config))
 
 
 class Tracker:

@@ -83,6 +83,9 @@ class Prepared:
     reference: Reference
     job: Job | None
     """None when the controls were not finite (the item fails without simulating)."""
+    allowed_touch: np.ndarray | None = None
+    """(nstep + 1, len(layout.touch_bodies)) bool: where a floor contact of that body is not a
+    fall (``tracking.controller.reference_touches``); None: nowhere (``contact_rule="feet"``)."""
 
 
 def jobs_of(prepared: Sequence[Prepared]) -> list[Job]:

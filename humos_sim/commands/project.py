@@ -27,11 +27,14 @@ from humos_sim.commands._common import (
 from humos_sim.io import atomic_write_bytes
 from humos_sim.options import add_flags, add_set_argument, from_args
 from tracking.backend import BACKEND_CHOICES
+from tracking.controller import TrackConfig
 from tracking.projection_config import ProjectionConfig
 
 FLAGS = {"samples": "--samples", "iterations": "--iterations", "horizon_s": "--horizon", "knot_s": "--knot",
          "seed": "--seed"}
 """ProjectionConfig field -> its flag; ``--set`` reaches the others."""
+TRACK_FLAGS = {"contact_rule": "--contact-rule"}
+"""TrackConfig field -> its flag (the judging rules the projection plans under and is judged by)."""
 
 
 def add_arguments(parser) -> None:
@@ -48,6 +51,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-feedforward", action="store_true",
                         help="search around the PD targets alone (default: plus the inverse-dynamics feed-forward)")
     parser.add_argument("--threads", type=int, default=None, help="rollout threads (default: all cores)")
+    add_flags(parser, TrackConfig, TRACK_FLAGS)
     add_plant_argument(parser)
 
 
@@ -60,7 +64,6 @@ def run(args) -> int:
     from humos_sim.body import Identity  # noqa: PLC0415
     from humos_sim.data import load_motion  # noqa: PLC0415
     from humos_sim.errors import InputError  # noqa: PLC0415
-    from tracking.controller import TrackConfig  # noqa: PLC0415
     from tracking.projection import Projector  # noqa: PLC0415
 
     motions = [load_motion(m) for m in args.motions]
@@ -78,7 +81,8 @@ def run(args) -> int:
 
         motions = [plant_feet(m, load_body(i)) for m, i in zip(motions, identities)]
     config = from_args(ProjectionConfig(), args, FLAGS)
-    track = TrackConfig(feedforward=not args.no_feedforward, nthread=args.threads)
+    track = from_args(TrackConfig(feedforward=not args.no_feedforward, nthread=args.threads), args, TRACK_FLAGS,
+                      use_set=False)
     projector = Projector(config, track, backend=args.backend)
     bars = [tqdm(total=round(m.duration, 2), desc=f"projecting {m.name or spec}", unit="s", position=k,
                  disable=None, bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")

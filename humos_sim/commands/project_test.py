@@ -6,10 +6,12 @@ import numpy as np
 
 from humos_sim import cli
 from humos_sim.body import load_body
+from humos_sim.commands._common import item_stem
 from humos_sim.data import load_motion
 from humos_sim.data.contact import plant_feet
 from tracking.controller import TrackConfig
 from tracking.projection_result import ProjectionResult
+from tracking.reference import hold_pose
 from tracking.result import TrackResult
 from tracking.tracker import Tracker
 
@@ -59,3 +61,23 @@ def test_project_plant_tracks_the_planted_motion(tmp_path, capsys):
     frames = planted.reference.frame_steps
     np.testing.assert_allclose(saved, planted.reference.qpos[frames], atol=1e-12)
     assert np.abs(saved - raw.reference.qpos[raw.reference.frame_steps]).max() > 0.01  # the legs moved
+
+
+def test_project_contact_rule_reaches_the_judging(tmp_path, capsys):
+    """``--contact-rule reference``: lying on the back (getup_faceup's first frame held, real
+    mocap) the back on the floor is the reference's own contact, so the projection does not fail
+    at once as under the default rule (there at t = 0, l_shoulder); the rule is in its config."""
+    motion = hold_pose(load_motion("deepmimic:getup_faceup"), 0.3)
+    lying = motion.save(tmp_path / "lying.npz")
+    runs = {}
+    for rule in ("feet", "reference"):
+        out = tmp_path / rule
+        code = cli.main(["project", str(lying), "--identity", "adult-male", "--out", str(out), "--samples", "2",
+                         "--iterations", "1", "--backend", "mujoco", "--contact-rule", rule])
+        assert code == 0
+        runs[rule] = ProjectionResult.load(out / f"{item_stem(0, motion.name)}.npz").track
+    capsys.readouterr()
+    assert runs["feet"].metrics.time_to_fall_s == 0.0 and runs["feet"].config["contact_rule"] == "feet"
+    reference = runs["reference"]
+    assert reference.config["contact_rule"] == "reference"
+    assert reference.success or reference.metrics.time_to_fall_s > 0.05  # measured: falls at 0.072 s (r_shoulder)

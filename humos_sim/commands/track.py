@@ -22,7 +22,8 @@ from tracking.backend import BACKEND_CHOICES
 from tracking.controller import TrackConfig
 
 FLAGS = {"assist": "--assist", "feedforward": "--feedforward", "gain_scale": "--gain-scale",
-         "assist_vertical_timeconst": "--assist-vertical-timeconst", "nthread": "--threads"}
+         "assist_vertical_timeconst": "--assist-vertical-timeconst", "nthread": "--threads",
+         "contact_rule": "--contact-rule"}
 """TrackConfig field -> its flag; ``--assist-timeconst`` sets assist_solref's time constant and
 ``--set`` any field."""
 

@@ -18,6 +18,7 @@ from tracking.backend import resolve_backend
 from tracking.controller import TrackConfig, build_model
 from tracking.metrics import evaluate
 from tracking.mujoco_backend import MujocoBackend
+from tracking.reference import hold_pose
 from tracking.tracker import NONFINITE_REASON, Tracker, _prepare, track
 from tracking.types import recorded_steps
 from tracking.warp import backend as wb
@@ -185,6 +186,23 @@ def test_soft_vertical_assist_matches_the_cpu_backend(adult_male_body):
     assert abs(warp.metrics.mpjpe_mm - cpu.metrics.mpjpe_mm) < MPJPE_TOL_MM
     assert warp.metrics.residual_force_mean_n == pytest.approx(cpu.metrics.residual_force_mean_n, rel=1e-3)
     assert warp.metrics.floor_support_pct_bw == pytest.approx(cpu.metrics.floor_support_pct_bw, rel=1e-3, abs=0.1)
+
+
+def test_reference_contact_rule_matches_the_cpu_backend():
+    """TrackConfig(contact_rule="reference") on the device: lying on its back (getup_faceup's
+    first frame held, real mocap) the back's contacts at the start are the reference's and no
+    fall; the first contact outside its support is (measured on the CPU: the right shoulder at
+    0.144 s). The device's first counted contact gives the CPU backend's reason and time."""
+    items = [(hold_pose(load_motion("deepmimic:getup_faceup"), DURATION), "adult-male")]
+    feet, rule = TrackConfig(), TrackConfig(contact_rule="reference")
+    backend = tw.WarpBackend(tw.WarpOptions(device="cpu"), max_speed=rule.max_speed)
+    warp, = track(items, rule, backend=backend)
+    cpu, = track(items, rule, backend="mujoco")
+    cpu_feet, = track(items, feet, backend="mujoco")
+    assert cpu_feet.metrics.time_to_fall_s == 0.0 and "touched the ground" in cpu_feet.metrics.failure_reason
+    assert not cpu.success and 0.1 < cpu.metrics.time_to_fall_s < DURATION
+    assert "touched the ground" in cpu.metrics.failure_reason
+    assert warp.metrics.failure_reason == cpu.metrics.failure_reason
 
 
 def test_tracker_on_a_warp_backend_instance(runs):

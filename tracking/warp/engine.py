@@ -69,6 +69,7 @@ class Engine:
     acc: wp.array
     cum_slot: wp.array
     frame_slot: wp.array
+    touch_allowed: wp.array
     cum: wp.array
     window: wp.array
     window_coef: wp.array
@@ -156,7 +157,7 @@ class Engine:
                   inputs=[d.xpos, d.sensordata, self.step, self.nsteps, self.qpos_init,
                           float(self.template.opt.timestep), float(self.max_speed), reduce,
                           1 if self.mode == "full" else 0, self.every, self.wrench_adr, self.assist_adr, self.touch_adr,
-                          self.body_ids, self.frame_slot],
+                          self.body_ids, self.frame_slot, self.touch_allowed],
                   outputs=[d.qpos, d.qvel, self.acc, self.scalars, self.frame_xpos, self.states, self.sensors,
                            self.diverged, self.touch])
         wp.launch(kernels.advance, dim=1, inputs=[], outputs=[self.step])

@@ -67,11 +67,14 @@ def batch_inputs(jobs: Sequence[Job], plans: Sequence[FramePlan] | None, idx: li
 
 
 def _fill_plans(plans: Sequence[FramePlan], idx: list[int], jobs: Sequence[Job], engine: Engine) -> None:
-    """The reduced-mode inputs of the staging slot: sum and frame slots, reference frames, windows."""
+    """The reduced-mode inputs of the staging slot: sum and frame slots, allowed floor contacts,
+    reference frames, windows."""
     cum_slot, frame_slot = engine.staging("cum_slot"), engine.staging("frame_slot")
+    allowed = engine.staging("touch_allowed")
     ref_qpos, window, coef = engine.staging("ref_qpos"), engine.staging("window"), engine.staging("window_coef")
     cum_slot.fill(-1)
     frame_slot.fill(-1)
+    allowed.fill(0)
     ref_qpos.fill(0.0)
     ref_qpos[:, :, 3] = 1.0  # unit quaternions in unused rows
     window.fill(-1)  # an unused row's mean is 0
@@ -83,5 +86,7 @@ def _fill_plans(plans: Sequence[FramePlan], idx: list[int], jobs: Sequence[Job],
         ref_qpos[w, plan.frame_index] = plan.ref_qpos
         cum_slot[w, plan.edges] = np.arange(plan.edges.shape[0])
         frame_slot[w, plan.unique_steps] = np.arange(plan.unique_steps.shape[0])
+        if plan.touch_allowed is not None:
+            allowed[w, :plan.touch_allowed.shape[0]] = plan.touch_allowed
         window[w, :plan.window.shape[0]] = plan.window
         coef[w, :plan.window_coef.shape[0]] = plan.window_coef

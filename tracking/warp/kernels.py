@@ -137,6 +137,7 @@ def post_step(
     touch_adr: wp.array(dtype=int),
     body_ids: wp.array(dtype=int),
     frame_slot_in: wp.array2d(dtype=int),
+    touch_allowed_in: wp.array2d(dtype=int),
     # Data out:
     qpos_out: wp.array2d(dtype=float),
     qvel_out: wp.array2d(dtype=float),
@@ -151,7 +152,8 @@ def post_step(
 ):
     """After step k: reduce its sensors (computed at time k dt) and FK, or store the whole state
     (time (k + 1) dt) and sensors (every ``every``-th step and the last); flag divergence and the
-    first non-foot floor contact. A world that diverged is put back at its initial pose, so it
+    first non-foot floor contact that ``touch_allowed_in`` (bit j: touch body j may touch at that
+    step; reduced mode) does not allow. A world that diverged is put back at its initial pose, so it
     cannot disturb the shared buffers."""
     worldid = wp.tid()
     step = step_in[0]
@@ -205,6 +207,8 @@ def post_step(
         for j in range(touch_adr.shape[0]):
             if sensordata_in[worldid, touch_adr[j]] > 0.0:
                 mask = mask | (1 << j)
+        if reduce:
+            mask = mask & ~touch_allowed_in[worldid, step]
         if mask != 0:
             touch_out[worldid, 0] = step
             touch_out[worldid, 1] = mask

@@ -28,7 +28,7 @@ _NSCALAR = 5  # per-step scalars: sum tau^2, sum |tau|, sum |tau qd|, |residual 
 # Engine arrays with a host buffer: the inputs ``batch_inputs`` fills (qfrc only for jobs with
 # applied forces, the slots and reference only in reduced mode), the outputs read back.
 _INPUTS = ("control", "qpos_init", "qvel_init", "nsteps")
-_REDUCED_INPUTS = ("cum_slot", "frame_slot", "ref_qpos", "window", "window_coef")
+_REDUCED_INPUTS = ("cum_slot", "frame_slot", "touch_allowed", "ref_qpos", "window", "window_coef")
 _REDUCED_OUTPUTS = ("window_mean", "frame_qpos", "joint_error", "relative_error", "hinge_error", "scalars", "diverged",
                     "touch")
 _FULL_OUTPUTS = ("states", "sensors")
@@ -45,6 +45,7 @@ def array_specs(nstep: int, nframe: int, nslot: int, nwindow: int, ncontrol: int
               "qpos_init": ((nq,), float), "qvel_init": ((nv,), float), "diverged": ((2,), int),
               "touch": ((2,), int)}
     reduced = {"acc": ((2 * nacc,), wp.float64), "cum_slot": ((nstep + 1,), int), "frame_slot": ((nstep + 1,), int),
+               "touch_allowed": ((nstep + 1,), int),
                "cum": ((nslot, 2 * nacc), wp.float64), "window": ((nwindow, 3), int),
                "window_coef": ((nwindow, 4), wp.float64),
                "window_mean": ((nwindow, nacc), wp.float64), "frame_qpos": ((nframe, nq), float),

@@ -49,6 +49,9 @@ class FramePlan:
     """(F, nq) reference configuration at each frame's step (its joints are computed on the device)."""
     nstep: int
     """Steps of the job."""
+    touch_allowed: np.ndarray | None = None
+    """(nstep + 1,) int32 bit j set: a floor contact of ``layout.touch_bodies[j]`` at that step
+    is not a fall (``Prepared.allowed_touch``); None: at no step."""
     unique_steps: np.ndarray = dataclasses.field(init=False)
     """(U,) distinct frame steps: the device records the state at each once (frame slot u)."""
     frame_index: np.ndarray = dataclasses.field(init=False)
@@ -100,7 +103,8 @@ class Reduced:
     diverged_code: np.ndarray
     """(n,) why (``kernels.DIVERGED_*``), where diverged_step >= 0."""
     first_touch_step: np.ndarray
-    """(n,) first step with a floor contact of a body off skeleton.FOOT_SEGMENTS; -1 if none."""
+    """(n,) first step with a floor contact of a body off skeleton.FOOT_SEGMENTS that is a fall
+    (one ``FramePlan.touch_allowed`` does not allow); -1 if none."""
     first_touch_mask: np.ndarray
     """(n,) bit j set: ``layout.touch_bodies[j]`` touched the floor at that step."""
     max_speed: float
@@ -146,8 +150,11 @@ def _windows(frame_steps: bytes, nstep: int) -> tuple[np.ndarray, ...]:
 def frame_plan(prepared: Prepared) -> FramePlan:
     """The FramePlan of a ``Prepared`` item (windows as ``metrics.evaluate``)."""
     ref = prepared.reference
+    allowed = prepared.allowed_touch
+    bits = None if allowed is None else (allowed.astype(np.int32) << np.arange(allowed.shape[1], dtype=np.int32)).sum(
+        axis=1, dtype=np.int32)
     return FramePlan(frame_steps=np.asarray(ref.frame_steps), layout=prepared.layout,
-                     ref_qpos=ref.qpos[ref.frame_steps], nstep=ref.nstep)
+                     ref_qpos=ref.qpos[ref.frame_steps], nstep=ref.nstep, touch_allowed=bits)
 
 
 def evaluate_reduced(prepared: Prepared, reduced: Reduced, config: TrackConfig, backend: str = "warp") -> TrackResult:
