@@ -16,6 +16,7 @@ from humos_sim.data import load_motion
 from humos_sim.data.preprocess import resample
 from humos_sim.errors import InputError
 from humos_sim.skeleton import TPOSE_JOINTS
+from tracking.controller import TrackConfig
 from tracking.projection_config import ProjectionConfig
 from tracking.projection_result import realised_motion
 
@@ -35,6 +36,17 @@ def test_a_pattern_evaluates_every_matching_file(tmp_path, capsys, adult_male_bo
     assert all(r["status"] == "ok" and float(r["float_cm"]) >= 0.0 for r in rows)
     with pytest.raises(InputError, match="matches no file"):
         expand_motions((str(tmp_path / "*.bvh"),))
+
+
+def test_projection_is_judged_by_the_tracking_fall_rules():
+    """``--set track.contact_rule=reference`` (and the other fall rules) reach the projection's
+    own tracking configuration, which is unassisted with the feed-forward whatever ``track`` is."""
+    items = dict(motions=("deepmimic:walk",), identities=("adult-male",))
+    rules = TrackConfig(assist=True, contact_rule="reference", contact_gap_m=0.3, fall_error_m=0.4)
+    track = make_projector(EvalConfig(**items, track=rules)).track_config
+    assert (track.contact_rule, track.contact_gap_m, track.fall_error_m) == ("reference", 0.3, 0.4)
+    assert not track.assist and track.feedforward
+    assert make_projector(EvalConfig(**items)).track_config.contact_rule == "feet"
 
 
 def test_project_adds_the_projection_of_every_item(tmp_path, capsys):
