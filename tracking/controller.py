@@ -68,7 +68,8 @@ class TrackConfig:
     (``reference_touches``; for crawls, rolls, get-ups: docs/design.md "Falls")."""
     contact_clearance_m: float = 0.05
     """"reference" rule: a body within this (m) of the reference's lowest geom is part of its
-    support (our choice: ~ a limb segment's radius; ``reference_touches``)."""
+    support (``reference_touches``; our choice: below the 6.4-11 cm the shins come to the feet's
+    support on the 14 upright vendored clips, measured, docs/design.md "Falls")."""
     contact_gap_m: float = 0.25
     """"reference" rule: a reference whose lowest geom is farther than this (m) from the floor
     is in flight, without support (our choice: above the <= 23 cm the vendored lying clips hover
