@@ -222,17 +222,12 @@ PROJECTION_KEYS = ("success", "time_to_fall_s", "mpjpe_mm", "mpjpe_root_relative
 """Track metrics of the projected (searched, unassisted) controls, as ``proj_<key>``."""
 
 
-FALL_RULES = ("fall_error_m", "contact_rule", "contact_clearance_m", "contact_gap_m", "contact_window_s")
-"""TrackConfig fields of the fall rules (docs/design.md "Falls"): the projection is judged by ``track``'s."""
-
-
 def make_projector(config: EvalConfig) -> Projector:
     """The projector of ``config.project``: unassisted tracking with the feed-forward (as
     ``humos-sim project``) under ``config.track``'s fall rules, ``config.projection``'s search on
     ``config.backend``."""
-    rules = {name: getattr(config.track, name) for name in FALL_RULES}
-    return Projector(config.projection, TrackConfig(feedforward=True, nthread=config.track.nthread, **rules),
-                     config.backend)
+    track = TrackConfig(feedforward=True, nthread=config.track.nthread, **config.track.fall_rules())
+    return Projector(config.projection, track, config.backend)
 
 
 def projection_metrics(body: Body, motion: Motion, projector: Projector) -> dict[str, object]:

@@ -37,6 +37,8 @@ from mjcf.options import HumanoidOptions
 from tracking.reference import Reference
 
 FALL_ERROR_M = 0.5  # mean body position error that counts as a fall (UHC / PHC convention)
+FALL_RULE_FIELDS = ("fall_error_m", "contact_rule", "contact_clearance_m", "contact_gap_m", "contact_window_s")
+"""TrackConfig fields that judge a clip rather than simulate it (``TrackConfig.fall_rules``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,8 +111,13 @@ class TrackConfig:
                                assist_vertical_timeconst=self.assist_vertical_timeconst,
                                tracking_sensors=True)
 
+    def fall_rules(self) -> dict:
+        """The fields that judge a clip (docs/design.md "Falls"): ``fall_error_m`` and the contact rule."""
+        return {name: getattr(self, name) for name in FALL_RULE_FIELDS}
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
 
 
 # ---- model ------------------------------------------------------------------------------------

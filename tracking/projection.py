@@ -239,14 +239,14 @@ class _Clip:
         import mujoco  # noqa: PLC0415
 
         model = self.p.model
-        touched = False
-        for step, control in enumerate(piece.control, start=int(self.grid[self.knot])):
+        sensors = np.empty((piece.nstep, model.nsensordata))
+        for k, control in enumerate(piece.control):
             mujoco.mj_setState(model, self.data, control, piece.control_spec)
             mujoco.mj_step(model, self.data)
-            touched |= self.touched(self.data.sensordata[None], np.array([step]))
+            sensors[k] = self.data.sensordata
         state = np.empty(piece.state0.size)
         mujoco.mj_getState(model, self.data, state, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
-        return state, touched
+        return state, self.touched(sensors, self.grid[self.knot] + np.arange(piece.nstep))
 
     def commit(self, piece: Job, state: np.ndarray, touched: bool) -> None:
         """Take the state after the committed piece, shift the plan by one knot; stop the search

@@ -54,21 +54,23 @@ def _prepare(motion: Motion, body: Body, model: mujoco.MjModel, layout: Layout, 
 
 
 def _reference(motion: Motion, body: Body, model: mujoco.MjModel, layout: Layout,
-               config: TrackConfig) -> tuple[Reference, np.ndarray | None]:
-    """(reference, feed-forward torques or None) of one item: the costly part of preparing it."""
+               config: TrackConfig) -> tuple[Reference, np.ndarray | None, np.ndarray | None]:
+    """(reference, feed-forward torques or None, the floor contacts it allows or None) of one
+    item: the costly part of preparing it."""
     ref = build_reference(motion, body, config.timestep)
-    return ref, feedforward_torques(model, layout, ref, config) if config.feedforward else None
+    ff = feedforward_torques(model, layout, ref, config) if config.feedforward else None
+    return ref, ff, reference_touches(model, layout, ref, config)
 
 
 def _assemble(name: str, body: Body, model: mujoco.MjModel, layout: Layout, ref: Reference, ff: np.ndarray | None,
-              config: TrackConfig) -> Prepared:
-    """The item of a reference and its feed-forward torques (None without): controls, state0,
-    the floor contacts the reference allows."""
+              allowed_touch: np.ndarray | None, config: TrackConfig) -> Prepared:
+    """The item of a reference, its feed-forward torques (None without) and the floor contacts
+    it allows (``reference_touches``): controls, state0."""
     control = control_sequence(layout, ref, config, ff)
     state0 = initial_state(model, ref)
     finite = np.isfinite(control).all() and np.isfinite(state0).all()  # NaN guard before stepping
     job = Job(model, state0, control, control_spec(config)) if finite else None
-    return Prepared(name, body.identity, model, layout, ref, job, reference_touches(model, layout, ref, config))
+    return Prepared(name, body.identity, model, layout, ref, job, allowed_touch)
 
 
 class Tracker:
@@ -115,9 +117,9 @@ class Tracker:
         try:
             with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker,
                                      initargs=(self.config,)) as pool:
-                for (_, identity), (name, fields, ff) in zip(items, pool.map(_prepare_in_worker, items,
-                                                                                chunksize=chunk)):
-                    out.append(_assemble(name, *self.model_for(identity), reference_from(fields), ff,
+                for (_, identity), (name, fields, ff, allowed) in zip(items, pool.map(_prepare_in_worker, items,
+                                                                                         chunksize=chunk)):
+                    out.append(_assemble(name, *self.model_for(identity), reference_from(fields), ff, allowed,
                                          self.config))
         except BrokenProcessPool as error:
             raise RuntimeError(f"preparing {len(items)} items on {workers} worker processes failed: a worker "
@@ -182,17 +184,18 @@ def _start_worker(config: TrackConfig) -> None:
     _WORKER_TRACKER = Tracker(config, backend="mujoco")
 
 
-def _prepare_in_worker(item: tuple) -> tuple[str, dict, np.ndarray | None]:
-    """(motion name, reference fields but the step-rate qvel, feed-forward torques or None) of
-    one item, in a worker process: the costly part of ``Tracker.prepare`` (reference
-    interpolation and grounding, inverse dynamics). The rest (``reference_from``; controls;
-    initial state) is cheaper to redo than to send back."""
+def _prepare_in_worker(item: tuple) -> tuple[str, dict, np.ndarray | None, np.ndarray | None]:
+    """(motion name, reference fields but the step-rate qvel, feed-forward torques or None, the
+    floor contacts the reference allows or None) of one item, in a worker process: the costly
+    part of ``Tracker.prepare`` (reference interpolation and grounding, inverse dynamics, the
+    reference's support). The rest (``reference_from``; controls; initial state) is cheaper to
+    redo than to send back."""
     tracker = _WORKER_TRACKER
     if tracker is None:
         raise RuntimeError("_prepare_in_worker runs only in a process started by _start_worker")
     motion = load_motion(item[0])
-    ref, ff = _reference(motion, *tracker.model_for(item[1]), tracker.config)
-    return motion.name, without_step_velocity(ref), ff
+    ref, ff, allowed = _reference(motion, *tracker.model_for(item[1]), tracker.config)
+    return motion.name, without_step_velocity(ref), ff, allowed
 
 
 def track(items: Sequence[tuple], config: TrackConfig | None = None, *, backend: str | Backend = "auto",
