@@ -6,7 +6,9 @@ at least, its threshold) and a threshold calibrated on clean real mocap
 (``eval/calibration.json``; :func:`calibrate`). The motion is plausible when every judged
 criterion passes; each criterion's line says its figure, its threshold and why it matters.
 
-Figures come from **sources**, each a function ``(motion, body) -> {figure: value}``:
+Figures come from **sources**, each a function ``(motion, body, rules) -> {figure: value}``, with
+``rules`` the fall rules that judge the simulated humanoid (``TrackConfig.fall_rules()`` fields;
+None: TrackConfig's defaults; the kinematic source simulates nothing and ignores them):
 
 - ``kinematic`` (:func:`kinematic_figures`, seconds on CPU): the lowest vertex, foot sliding,
   analytic ZMP against the base of support (``eval.metrics``), root and joint smoothness;
@@ -82,7 +84,7 @@ import functools
 import importlib.resources
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -101,6 +103,7 @@ from humos_sim.io import atomic_write_bytes, read_json
 from humos_sim.physics.zmp import center_of_mass
 from humos_sim.skeleton import FOOT_JOINTS
 from tracking import TrackConfig
+from tracking.controller import FALL_RULE_FIELDS
 from tracking.projection import Projector
 from tracking.projection_config import ProjectionConfig
 
@@ -226,8 +229,9 @@ def _median(values: np.ndarray) -> float:
     return float(np.median(values)) if values.size else float("nan")
 
 
-def kinematic_figures(motion, body) -> dict[str, float]:
-    """The kinematic figures (module docstring) of ``motion`` (a Motion, >= 3 frames) on ``body``."""
+def kinematic_figures(motion, body, rules: Mapping[str, object] | None = None) -> dict[str, float]:
+    """The kinematic figures (module docstring) of ``motion`` (a Motion, >= 3 frames) on ``body``
+    (``rules``: unused, nothing is simulated; the sources' common signature)."""
     if motion.num_frames < 3:
         raise InputError(f"motion {motion.name!r}: expected at least 3 frames, got {motion.num_frames}")
     dtype = body.rest_joints.dtype
@@ -283,12 +287,23 @@ def floor_pull(height: np.ndarray, fps: float, window_s: float = FLOOR_PULL_WIND
     return max(0.0, float((vz[:-w] - vz[w:]).max()) - GRAVITY * w / fps)
 
 
-def simulated_figures(motion, body) -> dict[str, float]:
+def judging_config(rules: Mapping[str, object] | None = None, **fields) -> TrackConfig:
+    """``TrackConfig(**fields)`` judged by ``rules`` (``TrackConfig.fall_rules()`` fields, e.g.
+    ``{"contact_rule": "reference"}``; None: the defaults); another field in ``rules`` is refused."""
+    rules = dict(rules or {})
+    unknown = sorted(set(rules) - set(FALL_RULE_FIELDS))
+    if unknown:
+        raise InputError(f"rules: {unknown[0]!r} is not a fall rule; expected fields of {', '.join(FALL_RULE_FIELDS)}")
+    return TrackConfig(**fields, **rules)  # type: ignore[arg-type]
+
+
+def simulated_figures(motion, body, rules: Mapping[str, object] | None = None) -> dict[str, float]:
     """``sim_fall_fraction``: the share of the clip the unassisted PD tracker stays up (1: the
-    whole clip); ``sim_residual_pct_bw``: mean residual force of the assisted tracker (% body
-    weight; the stiff default assist, ``tracking.TrackConfig``)."""
-    unassisted = simulate(body, motion, TrackConfig()).metrics
-    assisted = simulate(body, motion, TrackConfig(assist=True)).metrics
+    whole clip) under the fall ``rules`` (:func:`judging_config`); ``sim_residual_pct_bw``: mean
+    residual force of the assisted tracker (% body weight; the stiff default assist,
+    ``tracking.TrackConfig``)."""
+    unassisted = simulate(body, motion, judging_config(rules)).metrics
+    assisted = simulate(body, motion, judging_config(rules, assist=True)).metrics
     fall = unassisted.time_to_fall_s
     return {
         "sim_fall_fraction": 1.0 if unassisted.success or fall is None else fall / motion.duration,
@@ -296,17 +311,19 @@ def simulated_figures(motion, body) -> dict[str, float]:
     }
 
 
-def default_projector(samples: int | None = None, backend: str = "mujoco", knot_s: float | None = None) -> Projector:
+def default_projector(samples: int | None = None, backend: str = "mujoco", knot_s: float | None = None,
+                      rules: Mapping[str, object] | None = None) -> Projector:
     """The projection of the ``projected`` figures: ``ProjectionConfig`` defaults (``samples``
     rollouts per round and ``knot_s`` knot spacing if given: a calibration's settings),
-    unassisted tracking with the inverse-dynamics feed-forward (as ``humos-sim project``), on
-    ``backend`` (the CPU's ``mujoco.rollout`` by default)."""
+    unassisted tracking with the inverse-dynamics feed-forward (as ``humos-sim project``) under
+    the fall ``rules`` (:func:`judging_config`), on ``backend`` (the CPU's ``mujoco.rollout`` by
+    default)."""
     config = ProjectionConfig()
     if samples is not None:
         config = dataclasses.replace(config, samples=samples)
     if knot_s is not None:
         config = dataclasses.replace(config, knot_s=knot_s)
-    return Projector(config, TrackConfig(feedforward=True), backend)
+    return Projector(config, judging_config(rules, feedforward=True), backend)
 
 
 def cut(motion, max_seconds: float | None):
@@ -344,9 +361,10 @@ def _nanmean(values: np.ndarray) -> float:
     return float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
 
 
-def projected_figures(motion, body) -> dict[str, float]:
-    """The projected figures of one item (``projected_figures_many`` with the default projector)."""
-    return projected_figures_many([(motion, body)])[0]
+def projected_figures(motion, body, rules: Mapping[str, object] | None = None) -> dict[str, float]:
+    """The projected figures of one item (``projected_figures_many`` with the default projector
+    under the fall ``rules``)."""
+    return projected_figures_many([(motion, body)], default_projector(rules=rules))[0]
 
 
 SOURCES: dict[str, Callable[..., dict[str, float]]] = {
@@ -356,11 +374,12 @@ SOURCES: dict[str, Callable[..., dict[str, float]]] = {
 }
 
 
-def figures(motion, body, sources: Sequence[str] = ("kinematic", "simulated")) -> dict[str, float]:
-    """All figures of the given sources."""
+def figures(motion, body, sources: Sequence[str] = ("kinematic", "simulated"),
+            rules: Mapping[str, object] | None = None) -> dict[str, float]:
+    """All figures of the given sources, the simulated ones judged by the fall ``rules``."""
     out: dict[str, float] = {}
     for name in sources:
-        out.update(SOURCES[name](motion, body))
+        out.update(SOURCES[name](motion, body, rules))
     return out
 
 

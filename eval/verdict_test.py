@@ -17,6 +17,7 @@ from eval.verdict import (
     cut,
     floor_pull,
     judge,
+    judging_config,
     kinematic_figures,
     kinematic_verdict,
     load_calibration,
@@ -182,3 +183,11 @@ def test_cut_keeps_the_first_seconds_and_refuses_a_bad_length(planted_walk):
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(InputError, match="max_seconds: expected a positive number"):
             cut(motion, bad)
+
+
+def test_judging_config_takes_fall_rules_only():
+    config = judging_config({"contact_rule": "reference", "contact_gap_m": 0.3}, feedforward=True)
+    assert (config.contact_rule, config.contact_gap_m, config.feedforward) == ("reference", 0.3, True)
+    assert judging_config(None) == TrackConfig()
+    with pytest.raises(InputError, match="rules: 'assist' is not a fall rule; expected fields of fall_error_m"):
+        judging_config({"assist": True})

@@ -1,6 +1,7 @@
 """``humos-sim check``: is a motion physically plausible for a body? A verdict with its reasons.
 
-``check MOTION... --identity ID [--json] [--no-sim] [--project] [--plant] [--calibration PATH]`` judges each
+``check MOTION... --identity ID [--json] [--no-sim] [--project] [--plant] [--contact-rule R] [--calibration PATH]``
+judges each
 MOTION (anything ``humos_sim.data.load_motion`` accepts), resampled to 20 fps, on the identity's
 body against the calibrated criteria of ``eval.verdict`` (thresholds: ``eval/calibration.json``):
 plausible when every criterion passes, else the reasons ("feet float 4.1 cm above the floor,
@@ -11,6 +12,11 @@ motion; the motions are searched together and cut to their first ``--project-max
 calibrated). ``--plant`` first fits the motion to the body's feet
 (``humos_sim.data.contact.plant_feet``), as the calibration's clean data were: use it for mocap
 retargeted from another skeleton, not for a generator's output, whose contacts are under test.
+``--contact-rule reference`` judges the simulated humanoid by the contacts the motion itself makes
+(``TrackConfig.contact_rule``, docs/design.md "Falls"): a crawl's knees and hands on the floor are
+then its support, not a fall. The default ``feet`` counts any other body on the floor as a fall.
+The clean data of the calibration touch the floor with their feet only, so one calibration serves
+both rules.
 
 ``check --calibrate [--calibration PATH] [--no-sim] [--project]`` re-calibrates on the clean data
 (``eval.verdict.clean_motions``) and writes the calibration (default: the packaged file).
@@ -21,6 +27,11 @@ plausible, 1 when one is not, 2 for bad input.
 from __future__ import annotations
 
 from humos_sim.commands._common import MOTION_HELP, add_identity_argument, add_plant_argument, print_json
+from humos_sim.options import add_flags, from_args
+from tracking.controller import TrackConfig
+
+TRACK_FLAGS = {"contact_rule": "--contact-rule"}
+"""TrackConfig field -> its flag (the fall rules that judge the simulated and projected figures)."""
 
 
 def add_arguments(parser) -> None:
@@ -33,6 +44,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--project-max-seconds", type=float, default=None, metavar="S",
                         help="projection: cut each motion to its first S s (default: the calibration's, else 2)")
     add_plant_argument(parser)
+    add_flags(parser, TrackConfig, TRACK_FLAGS)
     parser.add_argument("--calibration", default=None, metavar="PATH",
                         help="calibration JSON (default: the packaged eval/calibration.json)")
     parser.add_argument("--calibrate", action="store_true",
@@ -59,14 +71,22 @@ def _projection_seconds(args, calibrated: dict | None = None) -> float:
     return float(seconds)
 
 
+def _rules(args) -> dict:
+    """The fall rules the flags set (``TrackConfig.fall_rules``; ``eval.verdict.judging_config``)."""
+    return from_args(TrackConfig(), args, TRACK_FLAGS, use_set=False).fall_rules()
+
+
 def _figures(items, sources, args, calibrated: dict | None = None) -> list[dict]:
-    """The figures of every (motion, body) item; the projected ones searched together, with the
-    calibration's projection settings (``calibrated``: its ``projection`` entry)."""
+    """The figures of every (motion, body) item under the flags' fall rules; the projected ones
+    searched together, with the calibration's projection settings (``calibrated``: its
+    ``projection`` entry)."""
     from eval.verdict import default_projector, figures, projected_figures_many  # noqa: PLC0415
 
-    rows = [figures(motion, body, [s for s in sources if s != "projected"]) for motion, body in items]
+    rules = _rules(args)
+    rows = [figures(motion, body, [s for s in sources if s != "projected"], rules) for motion, body in items]
     if "projected" in sources:
-        projector = default_projector((calibrated or {}).get("samples"), knot_s=(calibrated or {}).get("knot_s"))
+        projector = default_projector((calibrated or {}).get("samples"), knot_s=(calibrated or {}).get("knot_s"),
+                                      rules=rules)
         projected = projected_figures_many(items, projector, _projection_seconds(args, calibrated))
         for row, extra in zip(rows, projected):
             row.update(extra)
@@ -91,8 +111,8 @@ def _calibrate(args) -> int:
                   "max_seconds": _projection_seconds(args)}
     data = (f"clips {', '.join(CALIBRATION_CLIPS)} at 20 fps, feet planted (humos_sim.data.contact.plant_feet) on "
             f"{', '.join(CALIBRATION_IDENTITIES)} (source = each clip's fitted body); humos-sim check --calibrate")
-    path = save_calibration(calibrate(rows, data, projection=projection),
-                            args.calibration or default_calibration_path())
+    calibration = calibrate(rows, data, projection=projection) | {"fall_rules": _rules(args)}
+    path = save_calibration(calibration, args.calibration or default_calibration_path())
     print(f"calibration of {len(rows)} clean items -> {path}")
     return 0
 
@@ -139,7 +159,7 @@ def run(args) -> int:
         results.append({"motion": spec, "name": motion.name, "frames": motion.num_frames, "fps": motion.fps,
                         **verdict.to_dict()})
     uncalibrated = [c.figure for c in CRITERIA if c.figure not in thresholds]
-    out = {"identity": identity.label, "sources": sources, "planted": bool(args.plant),
+    out = {"identity": identity.label, "sources": sources, "planted": bool(args.plant), "fall_rules": _rules(args),
            "calibration": {"date": calibration.get("date"), "data": calibration.get("data"),
                            "quantile": calibration.get("quantile"), "margin": calibration.get("margin")},
            "not_calibrated": uncalibrated, "motions": results}

@@ -74,6 +74,13 @@ def test_bad_input_is_a_clear_error(capsys, argv, message):
     assert message in capsys.readouterr().err
 
 
+def test_unknown_contact_rule_is_refused_by_the_parser(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["check", "deepmimic:walk", "--identity", "adult-male", "--contact-rule", "hands"])
+    assert exc.value.code == 2
+    assert "--contact-rule='hands': expected one of ['feet', 'reference']" in capsys.readouterr().err
+
+
 def test_project_needs_a_calibration_with_projected_thresholds(tmp_path, capsys):
     from eval.verdict import load_calibration, save_calibration  # noqa: PLC0415
 
@@ -84,3 +91,25 @@ def test_project_needs_a_calibration_with_projected_thresholds(tmp_path, capsys)
             "--calibration", str(tmp_path / "kinematic.json")]
     assert cli.main(argv) == 2
     assert "--project: the calibration has no projected thresholds" in capsys.readouterr().err
+
+
+def test_contact_rule_judges_the_simulated_humanoid_by_the_motions_own_contacts(tmp_path, capsys):
+    """Lying on the back (getup_faceup's first frame held 0.3 s, real mocap): under the default
+    rule the back on the floor is a fall at t = 0; under ``--contact-rule reference`` it is the
+    motion's own support and the PD-tracked humanoid stays up past the calibrated fraction
+    (measured: 57.6 % of the clip, threshold 30.8 %). The rules are in the JSON."""
+    from humos_sim.data import load_motion  # noqa: PLC0415
+    from tracking.reference import hold_pose  # noqa: PLC0415
+
+    lying = hold_pose(load_motion("deepmimic:getup_faceup"), 0.3).save(tmp_path / "lying.npz")
+    rows = {}
+    for rule in ("feet", "reference"):
+        assert cli.main(["check", str(lying), "--identity", "adult-male", "--json", "--contact-rule", rule]) == 1
+        out = json.loads(capsys.readouterr().out)
+        assert out["fall_rules"]["contact_rule"] == rule and out["sources"] == ["kinematic", "simulated"]
+        rows[rule] = {c["criterion"]: c for c in out["motions"][0]["criteria"]}
+    assert rows["feet"]["sim_fall_fraction"]["value"] == 0.0 and rows["feet"]["sim_fall_fraction"]["passed"] is False
+    held = rows["reference"]["sim_fall_fraction"]
+    assert held["passed"] and held["value"] > held["threshold"]
+    # the kinematic figures do not simulate: the same under both rules
+    assert all(rows["feet"][f]["value"] == rows["reference"][f]["value"] for f in KINEMATIC)
