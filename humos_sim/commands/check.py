@@ -1,12 +1,11 @@
 """``humos-sim check``: is a motion physically plausible for a body? A verdict with its reasons.
 
-``check MOTION... --identity ID [--json] [--no-sim] [--project] [--plant] [--contact-rule R] [--calibration PATH]``
-judges each
-MOTION (anything ``humos_sim.data.load_motion`` accepts), resampled to 20 fps, on the identity's
-body against the calibrated criteria of ``eval.verdict`` (thresholds: ``eval/calibration.json``):
-plausible when every criterion passes, else the reasons ("feet float 4.1 cm above the floor,
-limit 0.6"). ``--no-sim`` skips the simulated criteria (PD tracking in MuJoCo), which the shipped
-calibration may not cover. ``--project`` adds the physics projection's criteria
+``check MOTION... --identity ID [--json] [--no-sim] [--project] [--plant] [--contact-rule R]
+[--calibration PATH]`` judges each MOTION (anything ``humos_sim.data.load_motion`` accepts),
+resampled to 20 fps, on the identity's body against the calibrated criteria of ``eval.verdict``
+(thresholds: ``eval/calibration.json``): plausible when every criterion passes, else the reasons
+("feet float 4.1 cm above the floor, limit 0.6"). ``--no-sim`` skips the simulated criteria (PD
+tracking in MuJoCo), which the shipped calibration may not cover. ``--project`` adds the physics projection's criteria
 (``tracking.projection``: searched unassisted tracking on the CPU, tens of seconds per second of
 motion; the motions are searched together and cut to their first ``--project-max-seconds``, as
 calibrated). ``--plant`` first fits the motion to the body's feet
@@ -18,8 +17,9 @@ then its support, not a fall. The default ``feet`` counts any other body on the 
 The clean data of the calibration touch the floor with their feet only, so one calibration serves
 both rules.
 
-``check --calibrate [--calibration PATH] [--no-sim] [--project]`` re-calibrates on the clean data
-(``eval.verdict.clean_motions``) and writes the calibration (default: the packaged file).
+``check --calibrate [--calibration PATH] [--no-sim] [--project] [--contact-rule R]`` re-calibrates
+on the clean data (``eval.verdict.clean_motions``) and writes the calibration (default: the
+packaged file), with the fall rules it judged by (``fall_rules``).
 The JSON output is documented in docs/CONTRACTS.md. Exit status: 0 when every motion is
 plausible, 1 when one is not, 2 for bad input.
 """
