@@ -226,7 +226,7 @@ def make_projector(config: EvalConfig) -> Projector:
     """The projector of ``config.project``: unassisted tracking with the feed-forward (as
     ``humos-sim project``) under ``config.track``'s fall rules, ``config.projection``'s search on
     ``config.backend``."""
-    track = TrackConfig(feedforward=True, nthread=config.track.nthread, **config.track.fall_rules())
+    track = TrackConfig(feedforward=True, nthread=config.track.nthread).with_fall_rules(config.track.fall_rules())
     return Projector(config.projection, track, config.backend)
 
 

@@ -103,7 +103,6 @@ from humos_sim.io import atomic_write_bytes, read_json
 from humos_sim.physics.zmp import center_of_mass
 from humos_sim.skeleton import FOOT_JOINTS
 from tracking import TrackConfig
-from tracking.controller import FALL_RULE_FIELDS
 from tracking.projection import Projector
 from tracking.projection_config import ProjectionConfig
 
@@ -289,12 +288,8 @@ def floor_pull(height: np.ndarray, fps: float, window_s: float = FLOOR_PULL_WIND
 
 def judging_config(rules: Mapping[str, object] | None = None, **fields) -> TrackConfig:
     """``TrackConfig(**fields)`` judged by ``rules`` (``TrackConfig.fall_rules()`` fields, e.g.
-    ``{"contact_rule": "reference"}``; None: the defaults); another field in ``rules`` is refused."""
-    rules = dict(rules or {})
-    unknown = sorted(set(rules) - set(FALL_RULE_FIELDS))
-    if unknown:
-        raise InputError(f"rules: {unknown[0]!r} is not a fall rule; expected fields of {', '.join(FALL_RULE_FIELDS)}")
-    return TrackConfig(**fields, **rules)  # type: ignore[arg-type]
+    ``{"contact_rule": "reference"}``; None: the defaults; ``TrackConfig.with_fall_rules``)."""
+    return TrackConfig(**fields).with_fall_rules(rules)
 
 
 def simulated_figures(motion, body, rules: Mapping[str, object] | None = None) -> dict[str, float]:

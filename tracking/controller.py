@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from collections.abc import Mapping
 from typing import Literal
 
 import mujoco
@@ -114,6 +115,16 @@ class TrackConfig:
     def fall_rules(self) -> dict:
         """The fields that judge a clip (docs/design.md "Falls"): ``fall_error_m`` and the contact rule."""
         return {name: getattr(self, name) for name in FALL_RULE_FIELDS}
+
+    def with_fall_rules(self, rules: Mapping[str, object] | None) -> TrackConfig:
+        """This configuration judged by ``rules`` (``fall_rules()`` fields; None: unchanged); a
+        field that is not a fall rule is refused, by name."""
+        rules = dict(rules or {})
+        unknown = sorted(set(rules) - set(FALL_RULE_FIELDS))
+        if unknown:
+            raise options.ConfigError(f"rules: {unknown[0]!r} is not a fall rule; expected fields of "
+                                      f"{', '.join(FALL_RULE_FIELDS)}", field="rules")
+        return dataclasses.replace(self, **rules)  # type: ignore[arg-type]
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -10,6 +10,8 @@ from collections.abc import Iterator
 
 # What a MOTION argument may be (``humos_sim.data.load_motion``).
 MOTION_HELP = "deepmimic:<clip>, a .npz (ours or AMASS), a DeepMimic .txt, a .bvh or a .npy of joint positions"
+FALL_RULE_FLAGS = {"contact_rule": "--contact-rule"}
+"""TrackConfig fall-rule field -> its flag, shared by track, project and check (docs/design.md "Falls")."""
 
 
 def add_identity_argument(parser, required: bool = True, default: str | None = None) -> None:

@@ -26,12 +26,15 @@ plausible, 1 when one is not, 2 for bad input.
 
 from __future__ import annotations
 
-from humos_sim.commands._common import MOTION_HELP, add_identity_argument, add_plant_argument, print_json
+from humos_sim.commands._common import (
+    FALL_RULE_FLAGS,
+    MOTION_HELP,
+    add_identity_argument,
+    add_plant_argument,
+    print_json,
+)
 from humos_sim.options import add_flags, from_args
 from tracking.controller import TrackConfig
-
-TRACK_FLAGS = {"contact_rule": "--contact-rule"}
-"""TrackConfig field -> its flag (the fall rules that judge the simulated and projected figures)."""
 
 
 def add_arguments(parser) -> None:
@@ -44,7 +47,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--project-max-seconds", type=float, default=None, metavar="S",
                         help="projection: cut each motion to its first S s (default: the calibration's, else 2)")
     add_plant_argument(parser)
-    add_flags(parser, TrackConfig, TRACK_FLAGS)
+    add_flags(parser, TrackConfig, FALL_RULE_FLAGS)
     parser.add_argument("--calibration", default=None, metavar="PATH",
                         help="calibration JSON (default: the packaged eval/calibration.json)")
     parser.add_argument("--calibrate", action="store_true",
@@ -73,7 +76,7 @@ def _projection_seconds(args, calibrated: dict | None = None) -> float:
 
 def _rules(args) -> dict:
     """The fall rules the flags set (``TrackConfig.fall_rules``; ``eval.verdict.judging_config``)."""
-    return from_args(TrackConfig(), args, TRACK_FLAGS, use_set=False).fall_rules()
+    return from_args(TrackConfig(), args, FALL_RULE_FLAGS, use_set=False).fall_rules()
 
 
 def _figures(items, sources, args, calibrated: dict | None = None) -> list[dict]:

@@ -17,6 +17,7 @@ metrics) and ``NN_<motion>_motion.npz`` (the realised motion, a humos-sim motion
 from __future__ import annotations
 
 from humos_sim.commands._common import (
+    FALL_RULE_FLAGS,
     MOTION_HELP,
     add_identity_argument,
     add_plant_argument,
@@ -33,8 +34,6 @@ from tracking.projection_config import ProjectionConfig
 FLAGS = {"samples": "--samples", "iterations": "--iterations", "horizon_s": "--horizon", "knot_s": "--knot",
          "seed": "--seed"}
 """ProjectionConfig field -> its flag; ``--set`` reaches the others."""
-TRACK_FLAGS = {"contact_rule": "--contact-rule"}
-"""TrackConfig field -> its flag (the judging rules the projection plans under and is judged by)."""
 
 
 def add_arguments(parser) -> None:
@@ -51,7 +50,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-feedforward", action="store_true",
                         help="search around the PD targets alone (default: plus the inverse-dynamics feed-forward)")
     parser.add_argument("--threads", type=int, default=None, help="rollout threads (default: all cores)")
-    add_flags(parser, TrackConfig, TRACK_FLAGS)
+    add_flags(parser, TrackConfig, FALL_RULE_FLAGS)
     add_plant_argument(parser)
 
 
@@ -81,7 +80,7 @@ def run(args) -> int:
 
         motions = [plant_feet(m, load_body(i)) for m, i in zip(motions, identities)]
     config = from_args(ProjectionConfig(), args, FLAGS)
-    track = from_args(TrackConfig(feedforward=not args.no_feedforward, nthread=args.threads), args, TRACK_FLAGS,
+    track = from_args(TrackConfig(feedforward=not args.no_feedforward, nthread=args.threads), args, FALL_RULE_FLAGS,
                       use_set=False)
     projector = Projector(config, track, backend=args.backend)
     bars = [tqdm(total=round(m.duration, 2), desc=f"projecting {m.name or spec}", unit="s", position=k,

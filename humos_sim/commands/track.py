@@ -10,6 +10,7 @@ batch summary ``track.json``; ``--video`` adds ``NN_<motion>.gif`` (simulated le
 from __future__ import annotations
 
 from humos_sim.commands._common import (
+    FALL_RULE_FLAGS,
     MOTION_HELP,
     add_identity_argument,
     item_stem,
@@ -23,7 +24,7 @@ from tracking.controller import TrackConfig
 
 FLAGS = {"assist": "--assist", "feedforward": "--feedforward", "gain_scale": "--gain-scale",
          "assist_vertical_timeconst": "--assist-vertical-timeconst", "nthread": "--threads",
-         "contact_rule": "--contact-rule"}
+         **FALL_RULE_FLAGS}
 """TrackConfig field -> its flag; ``--assist-timeconst`` sets assist_solref's time constant and
 ``--set`` any field."""
 
