@@ -29,7 +29,8 @@ error / ``root_scale_m``)^2 (CoM and root: the vertical component times ``vertic
 ``hinge_scale_rad``)^2, plus ``effort_weight`` times the mean squared offset in units of the first
 round's sigma, plus ``fall_cost`` for a non-foot floor
 contact that counts (``TrackConfig.contact_rule``) or a mean joint error above
-``TrackConfig.fall_error_m`` (track's own fall rules), and
+``TrackConfig.fall_error_m`` (track's own fall rules; times 1 + ``fall_time_weight`` times the
+share of the horizon left after the first fall), and
 ``fall_cost`` squared for a non-finite state (divergence).
 """
 
@@ -196,16 +197,27 @@ class _Clip:
         sigma = np.where(self.sigma > 0, self.sigma, 1.0)
         cost += config.effort_weight * ((cand / sigma) ** 2).mean((1, 2))
         sampled = first + recorded_steps(last - first, trajectories[0].every)
-        touched = np.stack([self.touched(t.sensordata, sampled) for t in trajectories])
-        fell = (joint_err > self.track.fall_error_m).any(1) | touched
-        cost += config.fall_cost * fell
+        never = np.iinfo(np.int64).max
+        drift = np.where((joint_err > self.track.fall_error_m).any(1),
+                         at[np.argmax(joint_err > self.track.fall_error_m, axis=1)], never)
+        touch = np.array([self.first_touch(t.sensordata, sampled) for t in trajectories])
+        fall = np.minimum(drift, np.where(touch < 0, never, touch))  # first fall step, never: none
+        fell = fall < never
+        left = np.where(fell, (last - np.minimum(fall, last)) / (last - first), 0.0)
+        cost += config.fall_cost * fell * (1.0 + config.fall_time_weight * left)
         return np.where(finite, cost, config.fall_cost ** 2)
+
+    def first_touch(self, sensordata: np.ndarray, steps: np.ndarray) -> int:
+        """The first of steps ``steps`` (n,) whose sensor row of ``sensordata`` (n, nsensordata)
+        holds a non-foot floor contact that is a fall (``TrackConfig.contact_rule``); -1 if none."""
+        touching = sensordata[:, self.p.layout.touch_sensor] > 0
+        hits = forbidden_touches(touching, steps, self.p.allowed_touch).any(axis=1)
+        return int(steps[np.argmax(hits)]) if hits.any() else -1
 
     def touched(self, sensordata: np.ndarray, steps: np.ndarray) -> bool:
         """Whether sensor rows ``sensordata`` (n, nsensordata), recorded at steps ``steps`` (n,),
         hold a non-foot floor contact that is a fall (``TrackConfig.contact_rule``)."""
-        touching = sensordata[:, self.p.layout.touch_sensor] > 0
-        return bool(forbidden_touches(touching, steps, self.p.allowed_touch).any())
+        return self.first_touch(sensordata, steps) >= 0
 
     def update(self, cand: np.ndarray, cost: np.ndarray, config: ProjectionConfig) -> None:
         """Softmax-weighted mean of the elites (MPPI over the top ``elite_fraction``); remembers

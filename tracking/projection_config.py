@@ -52,6 +52,11 @@ class ProjectionConfig:
     effort_weight: float = 0.1
     fall_cost: float = 1.0e3
     """Cost scales and weights (our choice: errors of ~5 cm / ~6 deg cost 1, a fall dominates)."""
+    fall_time_weight: float = 0.0
+    """Grades a fall inside the horizon by when it happens: a sample that falls costs
+    ``fall_cost`` times (1 + this weight times the share of the horizon left after its first
+    fall), so where every sample falls the search keeps to those that fall last (SAMCON and
+    DeepMimic reward survival time; our choice, 0: every fall costs the same, docs/projection.md)."""
     vertical_weight: float = 1.0
     """Weight of the vertical component in the CoM and root position errors (below 1: a reference
     whose feet float above the floor, which no body can follow, costs less; our choice)."""
@@ -80,6 +85,7 @@ class ProjectionConfig:
                          "temperature", "joint_scale_m", "com_scale_m", "root_scale_m", "orientation_scale_rad",
                          "hinge_scale_rad", "rescue_scale", "fall_cost", "refine_cost", prefix=prefix)
         options.non_negative(self, "rescue_rounds", "refine_rounds", "hinge_weight", "effort_weight", "terminal_weight",
+                             "fall_time_weight",
                              "vertical_weight", prefix=prefix)
         options.in_range(self, "elite_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
         if not all(s >= 0 for s in self.sigma_rad):

@@ -126,6 +126,7 @@ def test_knot_grid():
     ({"effort_weight": -1.0}, "effort_weight"), ({"temperature": True}, "temperature"),
     ({"terminal_weight": -0.5}, "terminal_weight"), ({"vertical_weight": -1.0}, "vertical_weight"),
     ({"refine_rounds": -1}, "refine_rounds"), ({"refine_cost": 0.0}, "refine_cost"),
+    ({"fall_time_weight": -1.0}, "fall_time_weight"),
 ])
 def test_bad_options(changes, field):
     with pytest.raises(InputError, match=field):
@@ -184,3 +185,35 @@ def test_refine_rounds_run_only_where_the_best_sample_costs_more(projector, walk
     assert plans[999.0].rollouts == plain.rollouts  # no step costs that much: the plain search
     assert np.array_equal(plans[999.0].control, plain.control)
     assert not np.array_equal(plans[1e-9].control, plain.control)
+
+
+def test_fall_time_weight_grades_falls_by_when_they_happen(walk):
+    """``fall_time_weight``: a sample that falls inside the horizon costs ``fall_cost`` times
+    (1 + weight times the share of the horizon left after its first fall); samples that do not
+    fall cost the same as without it. Falls here by drift (a 25 cm ``fall_error_m``) under wide
+    sampling (measured: the samples' largest mean joint error in the horizon 6-66 cm), so the
+    samples fall at different steps or not at all."""
+    from tracking.projection import _Clip  # noqa: PLC0415
+    from tracking.projection_config import joint_sigma  # noqa: PLC0415
+
+    track = TrackConfig(feedforward=True, fall_error_m=0.25)
+    projector = Projector(SMALL, track, backend="mujoco")
+    prepared = projector.tracker.prepare(walk, walk.source_identity)
+    config = dataclasses.replace(SMALL, samples=24, sigma_rad=(0.6, 0.4, 0.4, 0.2))
+    clip = _Clip(prepared, config, track, joint_sigma(config))
+    cand = clip.candidates(1.0, config)
+    trajectories = projector.tracker.backend.run(clip.jobs(cand), every=1)
+    plain = clip.cost(trajectories, cand, config)
+    graded = clip.cost(trajectories, cand, dataclasses.replace(config, fall_time_weight=1.0))
+    _, first, last = clip.window()
+    at = np.arange(first + config.cost_every_steps, last + 1, config.cost_every_steps)
+    qpos = np.stack([t.state[at - first - 1, 1:1 + prepared.model.nq] for t in trajectories])
+    error = np.linalg.norm(clip.kin(qpos)[0] - clip.ref_joints[at], axis=-1).mean(-1)  # (N, E)
+    fell = (error > track.fall_error_m).any(1)
+    assert 0 < fell.sum() < len(fell)  # some samples fall, some do not
+    assert np.array_equal(plain >= config.fall_cost, fell)
+    np.testing.assert_array_equal(graded[~fell], plain[~fell])
+    fall_step = at[np.argmax(error > track.fall_error_m, axis=1)][fell]
+    expected = config.fall_cost * (last - fall_step) / (last - first)
+    np.testing.assert_allclose(graded[fell] - plain[fell], expected, rtol=1e-12)
+    assert len(set(fall_step.tolist())) > 1  # falls at different steps are graded apart
