@@ -203,7 +203,7 @@ class _Clip:
         touch = np.array([self.first_touch(t.sensordata, sampled) for t in trajectories])
         fall = np.minimum(drift, np.where(touch < 0, never, touch))  # first fall step, never: none
         fell = fall < never
-        left = np.where(fell, (last - np.minimum(fall, last)) / (last - first), 0.0)
+        left = np.where(fell, (last - fall) / (last - first), 0.0)  # share of the horizon after it
         cost += config.fall_cost * fell * (1.0 + config.fall_time_weight * left)
         return np.where(finite, cost, config.fall_cost ** 2)
 

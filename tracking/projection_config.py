@@ -85,8 +85,7 @@ class ProjectionConfig:
                          "temperature", "joint_scale_m", "com_scale_m", "root_scale_m", "orientation_scale_rad",
                          "hinge_scale_rad", "rescue_scale", "fall_cost", "refine_cost", prefix=prefix)
         options.non_negative(self, "rescue_rounds", "refine_rounds", "hinge_weight", "effort_weight", "terminal_weight",
-                             "fall_time_weight",
-                             "vertical_weight", prefix=prefix)
+                             "vertical_weight", "fall_time_weight", prefix=prefix)
         options.in_range(self, "elite_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
         if not all(s >= 0 for s in self.sigma_rad):
             raise options.bad_value(options.path(prefix, "sigma_rad"), f"{len(GROUPS)} numbers >= 0 "

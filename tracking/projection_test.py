@@ -11,8 +11,8 @@ from humos_sim.data import Motion, load_motion
 from humos_sim.errors import InputError
 from mjcf.convert import rotations_to_qpos
 from tracking.controller import TrackConfig
-from tracking.projection import Kinematics, Projector, interpolate_knots, knot_grid, search
-from tracking.projection_config import ProjectionConfig
+from tracking.projection import Kinematics, Projector, _Clip, interpolate_knots, knot_grid, search
+from tracking.projection_config import ProjectionConfig, joint_sigma
 from tracking.projection_result import ProjectionResult
 
 # Few samples keep the test short on 2 cores; measured: 16 samples x 2 rounds (0.05 s knots) succeed
@@ -193,9 +193,6 @@ def test_fall_time_weight_grades_falls_by_when_they_happen(walk):
     fall cost the same as without it. Falls here by drift (a 25 cm ``fall_error_m``) under wide
     sampling (measured: the samples' largest mean joint error in the horizon 6-66 cm), so the
     samples fall at different steps or not at all."""
-    from tracking.projection import _Clip  # noqa: PLC0415
-    from tracking.projection_config import joint_sigma  # noqa: PLC0415
-
     track = TrackConfig(feedforward=True, fall_error_m=0.25)
     projector = Projector(SMALL, track, backend="mujoco")
     prepared = projector.tracker.prepare(walk, walk.source_identity)
