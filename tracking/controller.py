@@ -130,7 +130,6 @@ class TrackConfig:
         return dataclasses.asdict(self)
 
 
-
 # ---- model ------------------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True, eq=False)
 class Layout:

@@ -197,27 +197,25 @@ class _Clip:
         sigma = np.where(self.sigma > 0, self.sigma, 1.0)
         cost += config.effort_weight * ((cand / sigma) ** 2).mean((1, 2))
         sampled = first + recorded_steps(last - first, trajectories[0].every)
-        never = np.iinfo(np.int64).max
-        drift = np.where((joint_err > self.track.fall_error_m).any(1),
-                         at[np.argmax(joint_err > self.track.fall_error_m, axis=1)], never)
-        touch = np.array([self.first_touch(t.sensordata, sampled) for t in trajectories])
-        fall = np.minimum(drift, np.where(touch < 0, never, touch))  # first fall step, never: none
-        fell = fall < never
+        drifting = joint_err > self.track.fall_error_m
+        drift = np.where(drifting.any(1), at[np.argmax(drifting, axis=1)], np.inf)
+        fall = np.minimum(drift, [self.first_touch(t.sensordata, sampled) for t in trajectories])  # inf: none
+        fell = np.isfinite(fall)
         left = np.where(fell, (last - fall) / (last - first), 0.0)  # share of the horizon after it
         cost += config.fall_cost * fell * (1.0 + config.fall_time_weight * left)
         return np.where(finite, cost, config.fall_cost ** 2)
 
-    def first_touch(self, sensordata: np.ndarray, steps: np.ndarray) -> int:
+    def first_touch(self, sensordata: np.ndarray, steps: np.ndarray) -> float:
         """The first of steps ``steps`` (n,) whose sensor row of ``sensordata`` (n, nsensordata)
-        holds a non-foot floor contact that is a fall (``TrackConfig.contact_rule``); -1 if none."""
+        holds a non-foot floor contact that is a fall (``TrackConfig.contact_rule``); inf if none."""
         touching = sensordata[:, self.p.layout.touch_sensor] > 0
         hits = forbidden_touches(touching, steps, self.p.allowed_touch).any(axis=1)
-        return int(steps[np.argmax(hits)]) if hits.any() else -1
+        return float(steps[np.argmax(hits)]) if hits.any() else np.inf
 
     def touched(self, sensordata: np.ndarray, steps: np.ndarray) -> bool:
         """Whether sensor rows ``sensordata`` (n, nsensordata), recorded at steps ``steps`` (n,),
         hold a non-foot floor contact that is a fall (``TrackConfig.contact_rule``)."""
-        return self.first_touch(sensordata, steps) >= 0
+        return bool(np.isfinite(self.first_touch(sensordata, steps)))
 
     def update(self, cand: np.ndarray, cost: np.ndarray, config: ProjectionConfig) -> None:
         """Softmax-weighted mean of the elites (MPPI over the top ``elite_fraction``); remembers
