@@ -72,7 +72,8 @@ def table_row(clip: str, identity: str, samples: int, iterations: int, threads: 
             "open_loop_mpjpe_mm": pd.mpjpe_mm, "hinge_deviation_deg": item["hinge_deviation_deg_mean"],
             "root_deviation_mm": item["root_deviation_mm_mean"],
             "rollouts": result.compute["rollouts"], "physics_steps": result.compute["physics_steps"],
-            "wall_s": wall, "seconds_per_motion_second": wall / m.duration_s}
+            "backtracks": result.compute["backtracks"], "wall_s": wall,
+            "seconds_per_motion_second": wall / m.duration_s}
 
 
 def _item(args: tuple) -> dict:
@@ -166,6 +167,8 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         pd = "ok" if r["open_loop_success"] else f"falls {r['open_loop_fall_s']:.2f} s"
         proj = "ok" if r["success"] else r["failure_reason"].split(":")[0]
+        if r.get("backtracks"):
+            proj += f" ({r['backtracks']} backtracks)"
         lines.append(f"| {r['clip']} | {r['identity']} | {r['duration_s']:.2f} | {pd} | {r['open_loop_mpjpe_mm']:.0f} "
                      f"| {proj} | {r['mpjpe_mm']:.1f} | {r.get('mpjpe_root_relative_mm', float('nan')):.1f} "
                      f"| {r['hinge_deviation_deg']:.2f} | {r['root_deviation_mm']:.0f} "

@@ -19,7 +19,10 @@ interval is committed and the plan shifts by one knot (warm start). Committed pi
 stepped on the committed ``MjData`` itself (its ``qacc_warmstart`` included), so on CPU they
 are bit-exactly one open-loop rollout of the final controls from the clip's initial state: the
 result is that rollout's ``TrackResult``, computed by ``Tracker.run``, the same path ``track``
-takes (metrics identical by construction).
+takes (metrics identical by construction). Once the committed body falls the search stops, or,
+with ``backtracks`` left, drops the last pieces and searches them again with wider samples
+(``backtrack_s``, ``backtrack_scale``; SAMCON's backtracking), keeping the attempt that got
+furthest.
 
 Cost of a sample (per evaluated step every ``cost_every_steps``, averaged over the horizon, the
 last one counted ``1 + terminal_weight`` times):
@@ -134,6 +137,17 @@ class _Clip:
         mujoco.mj_resetData(model, self.data)  # zero qacc_warmstart, as mujoco.rollout starts
         mujoco.mj_setState(model, self.data, job.state0, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
         self.states = [job.state0.copy()]
+        # per committed knot, what a backtrack restores: the plan mean and the MjData's whole
+        # integration state (qacc_warmstart included: the replay stays bit-exact)
+        self.means = [self.mean.copy()]
+        self.integration = [self._integration_state()]
+        self.backtrack_knots = int(np.ceil(config.backtrack_s / config.knot_s - 1e-9))
+        self.backtracks_left = config.backtracks
+        self.backtracks = 0
+        self.furthest: tuple | None = None  # (stopped step, states, control, offsets) of the best fallen attempt
+        self.reported = 0  # the furthest knot reported to ``progress``
+        self.redo_until = 0  # planning steps before this knot are searched again after a backtrack
+        self.backtrack_scale = config.backtrack_scale
         self.sigma = sigma
         self.track = track
         self.rollouts = 0
@@ -153,10 +167,11 @@ class _Clip:
         return h, int(self.grid[self.knot]), int(self.grid[self.knot + h])
 
     def candidates(self, scale: float, config: ProjectionConfig) -> np.ndarray:
-        """``samples`` knot sequences around the mean, sigma times ``scale`` (sample 0: the mean)."""
+        """``samples`` knot sequences around the mean, sigma times ``scale`` (and times
+        ``backtrack_scale`` on the pieces searched again after a backtrack; sample 0: the mean)."""
         h = self.window()[0]
         noise = self.rng.standard_normal((config.samples, h, self.mean.shape[1]))
-        noise *= self.sigma * scale
+        noise *= self.sigma * scale * (self.backtrack_scale if self.knot < self.redo_until else 1.0)
         noise[0] = 0.0
         return self.mean[None, :h] + noise
 
@@ -259,24 +274,70 @@ class _Clip:
         return state, self.touched(sensors, self.grid[self.knot] + np.arange(piece.nstep))
 
     def commit(self, piece: Job, state: np.ndarray, touched: bool) -> None:
-        """Take the state after the committed piece, shift the plan by one knot; stop the search
-        once the body has fallen (track's rules)."""
+        """Take the state after the committed piece, shift the plan by one knot; once the body has
+        fallen (track's rules), backtrack or, with no backtrack left, stop the search on the
+        attempt that got furthest."""
         self.steps += piece.nstep
         self.best = np.inf
         self.states.append(state)
         self.knot += 1
         self.mean = np.concatenate([self.mean[1:], self.mean[-1:]])
+        self.means.append(self.mean.copy())
+        self.integration.append(self._integration_state())
         qpos = state[1:1 + self.p.model.nq]
         joints, _ = self.kin(qpos[None])
         error = np.linalg.norm(joints[0] - self.ref_joints[self.grid[self.knot]], axis=-1).mean()
-        if touched or not error <= self.track.fall_error_m or not np.isfinite(state).all():
-            self.stopped = int(self.grid[self.knot])  # the controls after it stay the open-loop ones
+        if not (touched or not error <= self.track.fall_error_m or not np.isfinite(state).all()):
+            return
+        stopped = int(self.grid[self.knot])  # the controls after it stay the open-loop ones
+        if self.furthest is None or stopped > self.furthest[0]:
+            self.furthest = (stopped, list(self.states), self.control.copy(), self.offsets.copy())
+        if self.backtracks_left > 0:
+            self.backtrack()
+        else:
+            self.stopped, self.states, self.control, self.offsets = self.furthest
+
+    def backtrack(self) -> None:
+        """Drop the last ``backtrack_s`` x (this backtrack's number) of the committed motion and go
+        on from the committed state there: its plan mean, its MjData, open-loop controls after it;
+        the sampling noise goes on from where it is (fresh samples), ``backtrack_scale`` times
+        wider up to where the body fell."""
+        import mujoco  # noqa: PLC0415
+
+        self.backtracks_left -= 1
+        self.backtracks += 1
+        self.redo_until = self.knot
+        knot = max(0, self.knot - self.backtracks * self.backtrack_knots)
+        first = int(self.grid[knot])
+        del self.states[knot + 1:], self.means[knot + 1:], self.integration[knot + 1:]
+        self.knot = knot
+        self.mean = self.means[knot].copy()
+        self.offsets[knot + 1:] = 0.0
+        self.control[first:] = self.job.control[first:]
+        mujoco.mj_setState(self.p.model, self.data, self.integration[knot], int(mujoco.mjtState.mjSTATE_INTEGRATION))
+
+    def _integration_state(self) -> np.ndarray:
+        import mujoco  # noqa: PLC0415
+
+        spec = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+        state = np.empty(mujoco.mj_stateSize(self.p.model, spec))
+        mujoco.mj_getState(self.p.model, self.data, state, spec)
+        return state
+
+    def advance(self) -> float:
+        """Seconds of motion committed beyond the furthest point reported so far (0 after a
+        backtrack, until the search is past that point again)."""
+        new = max(self.knot, self.reported)
+        seconds = float(self.grid[new] - self.grid[self.reported]) * self.dt
+        self.reported = new
+        return seconds
 
     def plan(self) -> Plan:
         states = np.stack(self.states)
         full = np.full((len(self.grid), states.shape[1]), np.nan)
         full[:len(states)] = states
-        return Plan(self.control, self.offsets, self.grid, full, self.rollouts, self.steps, self.wall, self.stopped)
+        return Plan(self.control, self.offsets, self.grid, full, self.rollouts, self.steps, self.wall, self.stopped,
+                    self.backtracks)
 
 
 def _round(clips: list[_Clip], scale: float, backend, config: ProjectionConfig, every: int) -> None:
@@ -343,7 +404,7 @@ def search(prepared: Sequence[Prepared], backend, config: ProjectionConfig, trac
         for c, n in zip(active, steps):  # the round's wall time shared by the clips' sample steps
             c.wall += elapsed * n / sum(steps)
             if progress is not None:
-                progress(clips.index(c), (c.grid[c.knot] - c.grid[c.knot - 1]) * c.dt)
+                progress(clips.index(c), c.advance())
     return [c.plan() for c in clips]
 
 

@@ -76,6 +76,19 @@ class ProjectionConfig:
     refine_cost: float = 10.0
     """Cost above which a planning step gets the ``refine_rounds`` (our choice: ~1.5x the scales
     on every term)."""
+    backtracks: int = 0
+    """How often the search of one clip may backtrack: when its committed body falls, the last
+    ``backtrack_s`` seconds (times the backtrack's number: the second goes twice as far back) are
+    dropped and searched again with fresh samples; when none is left, the attempt that got
+    furthest is kept (SAMCON's backtracking, Liu et al. 2010; our choice, 0: the search stops
+    at the first fall, docs/projection.md)."""
+    backtrack_s: float = 0.3
+    """How far the first backtrack goes back (s; rounded up to whole knots; our choice: a little
+    less than ``horizon_s``, so the new search sees the fall coming)."""
+    backtrack_scale: float = 2.0
+    """Sigma multiplier of every round on the pieces searched again after a backtrack, up to
+    where the body fell (our choice, as ``rescue_scale``: the same search again would mostly
+    find the same fall; docs/projection.md)."""
     seed: int = 0
     """Seed of the sampling noise (each clip draws from its own generator of this seed)."""
 
@@ -83,9 +96,10 @@ class ProjectionConfig:
         options.check_types(self, prefix)
         options.positive(self, "samples", "iterations", "cost_every_steps", "knot_s", "horizon_s", "sigma_decay",
                          "temperature", "joint_scale_m", "com_scale_m", "root_scale_m", "orientation_scale_rad",
-                         "hinge_scale_rad", "rescue_scale", "fall_cost", "refine_cost", prefix=prefix)
+                         "hinge_scale_rad", "rescue_scale", "fall_cost", "refine_cost", "backtrack_s",
+                         "backtrack_scale", prefix=prefix)
         options.non_negative(self, "rescue_rounds", "refine_rounds", "hinge_weight", "effort_weight", "terminal_weight",
-                             "vertical_weight", "fall_time_weight", prefix=prefix)
+                             "vertical_weight", "fall_time_weight", "backtracks", prefix=prefix)
         options.in_range(self, "elite_fraction", 0.0, 1.0, low_open=True, prefix=prefix)
         if not all(s >= 0 for s in self.sigma_rad):
             raise options.bad_value(options.path(prefix, "sigma_rad"), f"{len(GROUPS)} numbers >= 0 "
@@ -122,6 +136,8 @@ class Plan:
     stopped_step: int | None
     """Step at which the committed simulation fell and the search stopped (controls are the
     open-loop ones after it), None when it searched to the end."""
+    backtracks: int = 0
+    """Backtracks the search made (``ProjectionConfig.backtracks``)."""
 
 
 def joint_sigma(config: ProjectionConfig) -> np.ndarray:

@@ -89,7 +89,7 @@ class ProjectionResult:
     compute: dict
     """``rollouts``, ``physics_steps``, ``wall_s`` of the search, ``seconds_per_motion_second``
     (wall_s / duration), ``stopped_at_s`` (the committed body fell there and the search stopped;
-    None)."""
+    None), ``backtracks`` (``ProjectionConfig.backtracks`` the search used)."""
     config: dict
     """``ProjectionConfig.to_dict()``."""
 
@@ -106,7 +106,8 @@ class ProjectionResult:
         compute = {"rollouts": 0 if plan is None else plan.rollouts,
                    "physics_steps": 0 if plan is None else plan.physics_steps,
                    "wall_s": 0.0 if plan is None else plan.wall_s,
-                   "stopped_at_s": None if plan is None or plan.stopped_step is None else plan.stopped_step * ref.dt}
+                   "stopped_at_s": None if plan is None or plan.stopped_step is None else plan.stopped_step * ref.dt,
+                   "backtracks": 0 if plan is None else plan.backtracks}
         compute["seconds_per_motion_second"] = compute["wall_s"] / ref.duration
         control = np.zeros((0, 0)) if plan is None else plan.control
         return cls(track=track, motion=realised_motion(track, source, ref.ground_offset), control=control,

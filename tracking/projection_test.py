@@ -126,7 +126,8 @@ def test_knot_grid():
     ({"effort_weight": -1.0}, "effort_weight"), ({"temperature": True}, "temperature"),
     ({"terminal_weight": -0.5}, "terminal_weight"), ({"vertical_weight": -1.0}, "vertical_weight"),
     ({"refine_rounds": -1}, "refine_rounds"), ({"refine_cost": 0.0}, "refine_cost"),
-    ({"fall_time_weight": -1.0}, "fall_time_weight"),
+    ({"fall_time_weight": -1.0}, "fall_time_weight"), ({"backtracks": -1}, "backtracks"),
+    ({"backtrack_s": 0.0}, "backtrack_s"), ({"backtrack_scale": -2.0}, "backtrack_scale"),
 ])
 def test_bad_options(changes, field):
     with pytest.raises(InputError, match=field):
@@ -214,3 +215,27 @@ def test_fall_time_weight_grades_falls_by_when_they_happen(walk):
     expected = config.fall_cost * (last - fall_step) / (last - first)
     np.testing.assert_allclose(graded[fell] - plain[fell], expected, rtol=1e-12)
     assert len(set(fall_step.tolist())) > 1  # falls at different steps are graded apart
+
+
+def test_backtracks_go_back_before_a_fall_and_keep_the_furthest_attempt(walk):
+    """``backtracks``: where the committed body falls (here by drift past a 10 cm
+    ``fall_error_m``, with 4 samples and no rescue rounds), the search drops the last pieces and
+    searches them again; with none left it keeps the attempt that got furthest, whose committed
+    states are still, bit for bit, one open-loop rollout of its controls (the MjData restored with
+    its integration state), and whose result replays."""
+    track = TrackConfig(feedforward=True, fall_error_m=0.1)
+    base = ProjectionConfig(samples=4, iterations=1, rescue_rounds=0)
+    projector = Projector(dataclasses.replace(base, backtracks=2), track, backend="mujoco")
+    prepared = projector.tracker.prepare(walk, walk.source_identity)
+    plain = search([prepared], projector.tracker.backend, base, track)[0]
+    plan = search([prepared], projector.tracker.backend, projector.config, track)[0]
+    assert plain.stopped_step is not None and plain.backtracks == 0  # measured: falls at 0.60 s
+    assert plan.backtracks == 2 and plan.rollouts > plain.rollouts
+    # its first attempt is the plain search (the same samples up to the first fall)
+    assert plan.stopped_step is None or plan.stopped_step >= plain.stopped_step  # measured: 0.65 s
+    trajectory = projector.tracker.backend.run([dataclasses.replace(prepared.job, control=plan.control)])[0]
+    kept = np.flatnonzero(np.isfinite(plan.committed_state[1:, 0])) + 1  # knots up to the stop
+    assert np.array_equal(trajectory.state[plan.knot_steps[kept] - 1], plan.committed_state[kept])
+    result = projector.project([(walk, walk.source_identity)])[0]
+    assert result.compute["backtracks"] == 2 and np.array_equal(result.control, plan.control)
+    assert projector.replay(walk, walk.source_identity, result.control).metrics == result.track.metrics
