@@ -287,7 +287,8 @@ class _Clip:
         qpos = state[1:1 + self.p.model.nq]
         joints, _ = self.kin(qpos[None])
         error = np.linalg.norm(joints[0] - self.ref_joints[self.grid[self.knot]], axis=-1).mean()
-        if not (touched or not error <= self.track.fall_error_m or not np.isfinite(state).all()):
+        fell = touched or not error <= self.track.fall_error_m or not np.isfinite(state).all()
+        if not fell:
             return
         stopped = int(self.grid[self.knot])  # the controls after it stay the open-loop ones
         if self.furthest is None or stopped > self.furthest[0]:
