@@ -142,12 +142,11 @@ class _Clip:
         self.means = [self.mean.copy()]
         self.integration = [self._integration_state()]
         self.backtrack_knots = int(np.ceil(config.backtrack_s / config.knot_s - 1e-9))
-        self.backtracks_left = config.backtracks
-        self.backtracks = 0
+        self.max_backtracks = config.backtracks
+        self.backtracks = 0  # made so far
         self.furthest: tuple | None = None  # (stopped step, states, control, offsets) of the best fallen attempt
         self.reported = 0  # the furthest knot reported to ``progress``
         self.redo_until = 0  # planning steps before this knot are searched again after a backtrack
-        self.backtrack_scale = config.backtrack_scale
         self.sigma = sigma
         self.track = track
         self.rollouts = 0
@@ -171,7 +170,7 @@ class _Clip:
         ``backtrack_scale`` on the pieces searched again after a backtrack; sample 0: the mean)."""
         h = self.window()[0]
         noise = self.rng.standard_normal((config.samples, h, self.mean.shape[1]))
-        noise *= self.sigma * scale * (self.backtrack_scale if self.knot < self.redo_until else 1.0)
+        noise *= self.sigma * scale * (config.backtrack_scale if self.knot < self.redo_until else 1.0)
         noise[0] = 0.0
         return self.mean[None, :h] + noise
 
@@ -293,7 +292,7 @@ class _Clip:
         stopped = int(self.grid[self.knot])  # the controls after it stay the open-loop ones
         if self.furthest is None or stopped > self.furthest[0]:
             self.furthest = (stopped, list(self.states), self.control.copy(), self.offsets.copy())
-        if self.backtracks_left > 0:
+        if self.backtracks < self.max_backtracks:
             self.backtrack()
         else:
             self.stopped, self.states, self.control, self.offsets = self.furthest
@@ -305,7 +304,6 @@ class _Clip:
         wider up to where the body fell."""
         import mujoco  # noqa: PLC0415
 
-        self.backtracks_left -= 1
         self.backtracks += 1
         self.redo_until = self.knot
         knot = max(0, self.knot - self.backtracks * self.backtrack_knots)
