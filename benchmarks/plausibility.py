@@ -176,12 +176,25 @@ def compute_projected(out: Path, rows: list[dict], clips, identities, specs, pro
     return list(by_key.values())
 
 
-def auroc(clean: list[float], bad: list[float], direction: str) -> float:
-    """P(a corrupted item is worse than a clean one) + P(tie) / 2 (Mann-Whitney); NaN values are
-    judged clean-like (the criterion cannot flag them)."""
+# Ours: figures that agree to 1e-6 of their unit are ties. The figures of one item computed with
+# different builds of numpy / torch / MuJoCo differ by up to 2e-9 relative (eval/calibration.json re-made
+# on 2026-12-21 against the shipped one, docs/plausibility.md), and a clean figure that is zero up to rounding
+# (a planted foot's ground gap: +-1e-13 cm) must not order items by that noise.
+TIE_DECIMALS = 6
+
+
+def badness(values: list[float], direction: str) -> np.ndarray:
+    """Each figure as a score that grows the less plausible it is (the criterion's ``direction``),
+    rounded to ``TIE_DECIMALS``; a NaN (or None) scores lowest, as the criterion cannot flag it."""
     sign = 1.0 if direction == "max" else -1.0
-    c = np.array([sign * v if v is not None and math.isfinite(v) else -np.inf for v in clean])
-    b = np.array([sign * v if v is not None and math.isfinite(v) else -np.inf for v in bad])
+    return np.array([round(sign * v, TIE_DECIMALS) if v is not None and math.isfinite(v) else -np.inf
+                     for v in values])
+
+
+def auroc(clean: list[float], bad: list[float], direction: str) -> float:
+    """P(a corrupted item is worse than a clean one) + P(tie) / 2 (Mann-Whitney; ties as in
+    :func:`badness`); NaN values are judged clean-like (the criterion cannot flag them)."""
+    c, b = badness(clean, direction), badness(bad, direction)
     if c.size == 0 or b.size == 0:
         return float("nan")
     greater = (b[:, None] > c[None, :]).mean()
@@ -210,9 +223,8 @@ def loco(rows: list[dict], clips) -> dict[str, dict]:
 
 
 def roc_points(clean: list[float], bad: list[float], direction: str) -> tuple[np.ndarray, np.ndarray]:
-    sign = 1.0 if direction == "max" else -1.0
-    c = np.array([sign * v if math.isfinite(v) else -np.inf for v in clean])
-    b = np.array([sign * v if math.isfinite(v) else -np.inf for v in bad])
+    """(false-positive rates, true-positive rates) over every threshold on the scores of :func:`badness`."""
+    c, b = badness(clean, direction), badness(bad, direction)
     cuts = np.unique(np.concatenate([c, b, [np.inf]]))[::-1]
     return np.array([(c >= t).mean() for t in cuts]), np.array([(b >= t).mean() for t in cuts])
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from benchmarks.plausibility import main, moderate_specs, parse_specs, projection_settings
+from benchmarks.plausibility import auroc, main, moderate_specs, parse_specs, projection_settings, roc_points
 from humos_sim.errors import InputError
 
 
@@ -35,3 +35,16 @@ def test_projection_settings_are_one_per_calibration():
     assert projection_settings(rows) == {**a, "clips": ["punch", "walk"], "identities": ["source"]}
     with pytest.raises(InputError, match="projected rows made with different settings"):
         projection_settings([{"proj_settings": a}, {"proj_settings": b}])
+
+
+def test_auroc_is_mann_whitney_with_ties_below_the_figures_resolution():
+    # 3 of the 4 (clean, bad) pairs order the bad item worse, one is a tie: (3 + 0.5) / 4
+    assert auroc([1.0, 2.0], [2.0, 3.0], "max") == 0.875
+    assert auroc([1.0, 2.0], [2.0, 3.0], "min") == 0.125
+    # a "min" criterion flags low values; NaN cannot be flagged, so it scores as the least bad
+    assert auroc([1.0, 0.9], [0.5, float("nan")], "min") == 0.5
+    # figures that are zero up to rounding noise are ties, not an ordering
+    noise_clean, noise_bad = [-4.9e-14, 2.6e-13, 0.0], [8.6e-15, -1.2e-13, 3e-13]
+    assert auroc(noise_clean, noise_bad, "max") == 0.5
+    fpr, tpr = roc_points(noise_clean, noise_bad, "max")
+    assert fpr.tolist() == tpr.tolist() == [0.0, 1.0]
