@@ -177,9 +177,9 @@ def compute_projected(out: Path, rows: list[dict], clips, identities, specs, pro
 
 
 # Ours: figures that agree to 1e-6 of their unit are ties. The figures of one item computed with
-# different builds of numpy / torch / MuJoCo differ by up to 2e-9 relative (eval/calibration.json re-made
-# on 2026-12-21 against the shipped one, docs/plausibility.md), and a clean figure that is zero up to rounding
-# (a planted foot's ground gap: +-1e-13 cm) must not order items by that noise.
+# different builds of numpy / torch / MuJoCo differ by up to 2e-9 relative (eval/calibration.json
+# re-made on 2026-12-21 against the shipped one, docs/plausibility.md), and a clean figure that is
+# zero up to rounding (a planted foot's ground gap: +-1e-13 cm) must not order items by that noise.
 TIE_DECIMALS = 6
 
 

@@ -37,7 +37,7 @@ def test_projection_settings_are_one_per_calibration():
         projection_settings([{"proj_settings": a}, {"proj_settings": b}])
 
 
-def test_auroc_is_mann_whitney_with_ties_below_the_figures_resolution():
+def test_auroc_is_mann_whitney_with_rounding_noise_as_ties():
     # 3 of the 4 (clean, bad) pairs order the bad item worse, one is a tie: (3 + 0.5) / 4
     assert auroc([1.0, 2.0], [2.0, 3.0], "max") == 0.875
     assert auroc([1.0, 2.0], [2.0, 3.0], "min") == 0.125
