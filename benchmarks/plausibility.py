@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from eval.corruptions import CORRUPTIONS, parse_corruption, severities
+from eval.plots import figure, save_png
 from eval.runner import read_items
 from eval.verdict import (
     CALIBRATION_CLIPS,
@@ -178,7 +179,7 @@ def compute_projected(out: Path, rows: list[dict], clips, identities, specs, pro
 
 # Ours: figures that agree to 1e-6 of their unit are ties. The figures of one item computed with
 # different builds of numpy / torch / MuJoCo differ by up to 2e-9 relative (eval/calibration.json
-# re-made on 2026-12-21 against the shipped one, docs/plausibility.md), and a clean figure that is
+# of 2026-12-21 against that of 2026-12-20, docs/plausibility.md), and a clean figure that is
 # zero up to rounding (a planted foot's ground gap: +-1e-13 cm) must not order items by that noise.
 TIE_DECIMALS = 6
 
@@ -286,13 +287,8 @@ def _loco_table(rows, clips, specs, title: str) -> list[str]:
 
 
 def _plots(rows, criteria, docs: Path) -> None:
-    import matplotlib  # noqa: PLC0415
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
-
     names = list(CORRUPTIONS)
-    fig, axes = plt.subplots(2, 4, figsize=(16, 8))
+    plt, (fig, axes) = figure(2, 4, figsize=(16, 8))
     for ax, name in zip(axes.flat, names):
         spec = severities(name)[1].spec
         for i, c in enumerate(criteria):  # one colour per criterion, one line style per source
@@ -308,8 +304,7 @@ def _plots(rows, criteria, docs: Path) -> None:
     handles, labels = axes.flat[0].get_legend_handles_labels()
     axes.flat[-1].legend(handles, labels, loc="center")
     fig.tight_layout()
-    fig.savefig(docs / "plausibility_roc.png", dpi=80)
-    plt.close(fig)
+    save_png(plt, fig, docs / "plausibility_roc.png", dpi=80)
 
 
 def main(argv=None) -> int:
@@ -363,8 +358,8 @@ def main(argv=None) -> int:
         cal = calibrate(clean, CALIBRATION_DATA, projection=projection_settings(clean))
         save_calibration(cal, args.write_calibration)
         print(f"calibration ({len(cal['thresholds'])} criteria) -> {args.write_calibration}")
-        for figure, t in cal["thresholds"].items():
-            print(f"  {figure:20s} {t['threshold']:9.3f} {CRITERION[figure].unit}")
+        for name, t in cal["thresholds"].items():
+            print(f"  {name:20s} {t['threshold']:9.3f} {CRITERION[name].unit}")
     return 0
 
 

@@ -19,7 +19,8 @@ STYLE = {
 }
 
 
-def _figure(*args, **kwargs):
+def figure(*args, **kwargs):
+    """``(pyplot, plt.subplots(*args, **kwargs))`` on the headless Agg backend."""
     import matplotlib  # noqa: PLC0415  (heavy; imported on first plot)
 
     matplotlib.use("Agg")
@@ -28,17 +29,18 @@ def _figure(*args, **kwargs):
     return plt, plt.subplots(*args, **kwargs)
 
 
-def _save(plt, fig, path) -> None:
-    """PNG through a memory buffer and an atomic write."""
+def save_png(plt, fig, path, dpi: int = 110) -> None:
+    """The figure as a PNG at ``path`` through a memory buffer and an atomic write (its folder made
+    if missing); closes the figure."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    fig.savefig(buf, format="png", dpi=dpi)
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
 
 
 def plot_timeseries(result, path: str | Path, title: str = "") -> None:
     """x and y over time of A, A', B, C, D."""
-    plt, (fig, axes) = _figure(2, 1, figsize=(9, 5.5), sharex=True)
+    plt, (fig, axes) = figure(2, 1, figsize=(9, 5.5), sharex=True)
     t = result.frames / result.fps
     for k, ax in enumerate(axes):
         for name, style in STYLE.items():
@@ -55,7 +57,7 @@ def plot_timeseries(result, path: str | Path, title: str = "") -> None:
     axes[-1].set_xlabel("time (s)")
     axes[0].legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    _save(plt, fig, path)
+    save_png(plt, fig, path)
 
 
 SIM_STYLE = {
@@ -67,7 +69,7 @@ SIM_STYLE = {
 def plot_simulated(result, path: str | Path, title: str = "") -> None:
     """x and y over time of E and C on the frames the simulated floor carries weight: the
     rigid-body identity E = C, fall or not."""
-    plt, (fig, axes) = _figure(2, 1, figsize=(9, 5), sharex=True)
+    plt, (fig, axes) = figure(2, 1, figsize=(9, 5), sharex=True)
     t = result.frames / result.fps
     for k, ax in enumerate(axes):
         for name, style in SIM_STYLE.items():
@@ -78,12 +80,12 @@ def plot_simulated(result, path: str | Path, title: str = "") -> None:
     axes[-1].set_xlabel("time (s)")
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    _save(plt, fig, path)
+    save_png(plt, fig, path)
 
 
 def plot_topdown(result, path: str | Path, title: str = "") -> None:
     """Top-down view: footprints (low vertices), ZMP and CoP paths."""
-    plt, (fig, ax) = _figure(figsize=(6, 6))
+    plt, (fig, ax) = figure(figsize=(6, 6))
     low = result.footprints if result.footprints is not None else np.zeros((0, 3))
     if len(low):
         ax.scatter(low[::7, 0], low[::7, 1], s=1, c="0.75", label=f"vertices below {BOS_HEIGHT * 100:.0f} cm")
@@ -102,7 +104,7 @@ def plot_topdown(result, path: str | Path, title: str = "") -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    _save(plt, fig, path)
+    save_png(plt, fig, path)
 
 
 def plot_crosscheck(result, out: str | Path, prefix: str, title: str = "") -> list[tuple[Path, str]]:

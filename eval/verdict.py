@@ -81,6 +81,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import functools
+import importlib.metadata
 import importlib.resources
 import json
 import math
@@ -409,11 +410,26 @@ def calibrate(clean_rows: Sequence[dict], data: str, quantile: float = CALIBRATI
         }
     out = {
         "version": CALIBRATION_VERSION, "date": datetime.date.today().isoformat(), "data": data,
-        "quantile": quantile, "margin": margin, "thresholds": thresholds,
+        "packages": package_versions(), "quantile": quantile, "margin": margin, "thresholds": thresholds,
     }
     if projection is not None and any(CRITERION[f].source == "projected" for f in thresholds):
         out["projection"] = dict(projection)
     return out
+
+
+# The packages whose builds change the figures in their last digits (docs/plausibility.md, "Results").
+RECORDED_PACKAGES = ("numpy", "torch", "mujoco", "anny")
+
+
+def package_versions(names: Sequence[str] = RECORDED_PACKAGES) -> dict[str, str]:
+    """``{name: installed version}`` of the ``names`` that are installed (a calibration records them)."""
+    versions = {}
+    for name in names:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            continue
+    return versions
 
 
 def default_calibration_path() -> Path:

@@ -71,6 +71,7 @@ def test_calibration_round_trip_and_bad_files(tmp_path):
     rows = [{"penetrate_cm": 0.0, "ground_gap_cm": 0.1 * i, "root_jump_cm": float("nan")} for i in range(20)]
     cal = calibrate(rows, "synthetic")
     assert set(cal["thresholds"]) == {"penetrate_cm", "ground_gap_cm"}  # no finite root_jump value
+    assert cal["packages"]["numpy"] == np.__version__ and {"torch", "mujoco", "anny"} <= set(cal["packages"])
     assert "projection" not in calibrate(rows, "synthetic", projection={"samples": 32})  # no projected figure
     projected = calibrate([{**r, "proj_root_dev_cm": 1.0} for r in rows], "synthetic", projection={"samples": 32})
     assert projected["projection"] == {"samples": 32} and "proj_root_dev_cm" in projected["thresholds"]
