@@ -422,7 +422,8 @@ RECORDED_PACKAGES = ("numpy", "torch", "mujoco", "anny")
 
 
 def package_versions(names: Sequence[str] = RECORDED_PACKAGES) -> dict[str, str]:
-    """``{name: installed version}`` of the ``names`` that are installed (a calibration records them)."""
+    """``{name: installed version}`` of the ``names`` that are installed (``calibrate`` records them
+    under ``packages``)."""
     versions = {}
     for name in names:
         try:
