@@ -43,6 +43,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Sequence
 
+import mujoco
 import numpy as np
 
 from humos_sim.data import load_motion
@@ -109,8 +110,6 @@ class _Clip:
     """The search state of one clip: its committed simulation, knots and plan mean."""
 
     def __init__(self, prepared: Prepared, config: ProjectionConfig, track: TrackConfig, sigma: np.ndarray):
-        import mujoco  # noqa: PLC0415
-
         if prepared.job is None:
             raise InputError(f"{prepared.motion_name!r}: no controls to search (the reference is not finite)")
         self.p = prepared
@@ -260,8 +259,6 @@ class _Clip:
         """(state after, non-foot floor contact) of ``piece`` stepped on the committed MjData as
         ``mujoco.rollout`` steps (controls by mj_setState, then mj_step): its qacc_warmstart carries
         over, so the pieces concatenate bit-exactly into one rollout from the initial state."""
-        import mujoco  # noqa: PLC0415
-
         model = self.p.model
         sensors = np.empty((piece.nstep, model.nsensordata))
         for k, control in enumerate(piece.control):
@@ -302,8 +299,6 @@ class _Clip:
         on from the committed state there: its plan mean, its MjData, open-loop controls after it;
         the sampling noise goes on from where it is (fresh samples), ``backtrack_scale`` times
         wider up to where the body fell."""
-        import mujoco  # noqa: PLC0415
-
         self.backtracks += 1
         self.redo_until = self.knot
         knot = max(0, self.knot - self.backtracks * self.backtrack_knots)
@@ -316,8 +311,6 @@ class _Clip:
         mujoco.mj_setState(self.p.model, self.data, self.integration[knot], int(mujoco.mjtState.mjSTATE_INTEGRATION))
 
     def _integration_state(self) -> np.ndarray:
-        import mujoco  # noqa: PLC0415
-
         spec = int(mujoco.mjtState.mjSTATE_INTEGRATION)
         state = np.empty(mujoco.mj_stateSize(self.p.model, spec))
         mujoco.mj_getState(self.p.model, self.data, state, spec)
